@@ -26,6 +26,7 @@ from attopt.problem import schema as S
 from attopt.problem.spec import (ActuatorSet, Attitude, BoundaryCondition, Cone, ConeKind, Environment, Method,
                                  Objective, ObjectiveKind, RateLimit, SlewProblem, SolverOptions)
 from attopt.problem.yaml_io import read_yaml
+from attopt.schema_base import NUMBER_ERROR, excerpt
 
 __all__ = ["load_problem", "problem_from_dict", "QUATERNION_TOLERANCE", "format_validation_error",
            "validate_file_model"]
@@ -109,6 +110,9 @@ def format_validation_error(err: ValidationError, root: type, source: str) -> Sp
             allowed = list(parent.model_fields) if parent else []
             msg = _unknown_key_message(loc[-1], allowed)
             field = _loc_to_path(clean[:-1]) or "<top level>"
+        elif e["type"] == NUMBER_ERROR:
+            msg = e["ctx"]["detail"]
+            field = _loc_to_path(clean + (e["ctx"]["key"],))
         elif e["type"] == "missing":
             msg = f"required key '{loc[-1]}' is missing"
             field = _loc_to_path(clean[:-1]) or "<top level>"
@@ -116,10 +120,10 @@ def format_validation_error(err: ValidationError, root: type, source: str) -> Sp
             field = _loc_to_path(clean) or "<top level>"
             text = e["msg"].removeprefix("Value error, ")
             got = e.get("input")
-            msg = text if e["type"] == "value_error" else f"{text} (got {got!r})"
+            msg = text if e["type"] == "value_error" else f"{text} (got {excerpt(got)})"
             if e["type"] == "union_tag_invalid":
                 tag = got.get("type") if isinstance(got, dict) else got
-                msg = f"unknown actuator type {tag!r}; expected one of: {_ACTUATOR_TYPES}"
+                msg = f"unknown actuator type {excerpt(tag)}; expected one of: {_ACTUATOR_TYPES}"
         first_field = first_field or field
         lines.append(f"field '{field}': {msg}")
     if len(lines) == 1:

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from typing import Annotated, List, Literal, Optional, Union
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import BeforeValidator, Field, model_validator
+
+from attopt.schema_base import StrictModel, excerpt
 
 __all__ = ["ProblemFile"]
 
@@ -26,7 +28,7 @@ def _number_or_vec3(v):
         return v
     if isinstance(v, list) and len(v) == 3 and all(_is_number(x) for x in v):
         return v
-    raise ValueError(f"expected a number or a list of 3 numbers, got {v!r}")
+    raise ValueError(f"expected a number or a list of 3 numbers, got {excerpt(v)}")
 
 
 def _matrix_or_vec3(v):
@@ -36,15 +38,11 @@ def _matrix_or_vec3(v):
                                                     and all(_is_number(x) for x in r) for r in v)):
         return v
     raise ValueError(f"expected a 3x3 matrix [[Jxx, Jxy, Jxz], [..], [..]] or 3 principal "
-                     f"moments [J1, J2, J3], got {v!r}")
+                     f"moments [J1, J2, J3], got {excerpt(v)}")
 
 
 NumberOrVec3 = Annotated[Union[float, List[float]], BeforeValidator(_number_or_vec3)]
 MatrixOrVec3 = Annotated[Union[List[List[float]], List[float]], BeforeValidator(_matrix_or_vec3)]
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 def _one_of(values: dict, names: tuple, where: str, required: bool = True):
@@ -56,14 +54,14 @@ def _one_of(values: dict, names: tuple, where: str, required: bool = True):
     return given[0] if given else None
 
 
-class SpacecraftModel(_Strict):
+class SpacecraftModel(StrictModel):
     """YAML section; keys, units and defaults in ``docs/problem-schema.md``."""
 
     inertia_kg_m2: MatrixOrVec3
     name: Optional[str] = None
 
 
-class BodyTorqueModel(_Strict):
+class BodyTorqueModel(StrictModel):
     """YAML section; keys, units and defaults in ``docs/problem-schema.md``."""
 
     type: Literal["body_torque"]
@@ -76,20 +74,20 @@ def _vectors(v):
             and all(isinstance(r, list) and len(r) == 3 and all(_is_number(x) for x in r)
                     for r in v)):
         return v
-    raise ValueError(f"expected a list of 3-vectors [[x, y, z], ...], got {v!r}")
+    raise ValueError(f"expected a list of 3-vectors [[x, y, z], ...], got {excerpt(v)}")
 
 
 def _number_or_list(v):
     if _is_number(v) or (isinstance(v, list) and v and all(_is_number(x) for x in v)):
         return v
-    raise ValueError(f"expected a number or a list of numbers, got {v!r}")
+    raise ValueError(f"expected a number or a list of numbers, got {excerpt(v)}")
 
 
 Vectors = Annotated[List[List[float]], BeforeValidator(_vectors)]
 NumberOrList = Annotated[Union[float, List[float]], BeforeValidator(_number_or_list)]
 
 
-class WheelsModel(_Strict):
+class WheelsModel(StrictModel):
     """Reaction/momentum wheels: a preset or explicit spin axes (one 3-vector per wheel, B)."""
 
     type: Literal["reaction_wheels"]
@@ -124,7 +122,7 @@ class WheelsModel(_Strict):
         return self
 
 
-class CMGModel(_Strict):
+class CMGModel(StrictModel):
     """Single-gimbal CMGs: the 4-CMG pyramid preset or explicit gimbal and spin axes."""
 
     type: Literal["cmg"]
@@ -151,7 +149,7 @@ class CMGModel(_Strict):
         return self
 
 
-class MagnetorquersModel(_Strict):
+class MagnetorquersModel(StrictModel):
     """Magnetic torque rods (coil axes default to the body axes); need environment.orbit."""
 
     type: Literal["magnetorquers"]
@@ -159,7 +157,7 @@ class MagnetorquersModel(_Strict):
     axes_B: Optional[Vectors] = None
 
 
-class ThrustersModel(_Strict):
+class ThrustersModel(StrictModel):
     """Attitude thrusters: the 12-thruster couples preset or explicit positions/directions."""
 
     type: Literal["thrusters"]
@@ -191,7 +189,7 @@ ActuatorModel = Annotated[Union[BodyTorqueModel, WheelsModel, CMGModel, Magnetor
                                 ThrustersModel], Field(discriminator="type")]
 
 
-class AttitudeModel(_Strict):
+class AttitudeModel(StrictModel):
     """YAML section; keys, units and defaults in ``docs/problem-schema.md``."""
 
     quaternion: Optional[Vec4] = None
@@ -211,7 +209,7 @@ class AttitudeModel(_Strict):
         return self
 
 
-class EndModel(_Strict):
+class EndModel(StrictModel):
     """YAML section; keys, units and defaults in ``docs/problem-schema.md``."""
 
     attitude: AttitudeModel
@@ -232,7 +230,7 @@ class EndModel(_Strict):
         return self
 
 
-class ConeModel(_Strict):
+class ConeModel(StrictModel):
     """YAML section; keys, units and defaults in ``docs/problem-schema.md``."""
 
     name: str
@@ -248,7 +246,7 @@ class ConeModel(_Strict):
         return self
 
 
-class ConstraintsModel(_Strict):
+class ConstraintsModel(StrictModel):
     """YAML section; keys, units and defaults in ``docs/problem-schema.md``."""
 
     max_rate_rad_s: Optional[NumberOrVec3] = None
@@ -268,7 +266,7 @@ class ConstraintsModel(_Strict):
         return self
 
 
-class OrbitModel(_Strict):
+class OrbitModel(StrictModel):
     """YAML section; keys, units and defaults in ``docs/problem-schema.md``."""
 
     altitude_km: Optional[float] = None
@@ -289,7 +287,7 @@ class OrbitModel(_Strict):
         return self
 
 
-class EnvironmentModel(_Strict):
+class EnvironmentModel(StrictModel):
     """YAML section; keys, units and defaults in ``docs/problem-schema.md``."""
 
     orbit: Optional[OrbitModel] = None
@@ -298,7 +296,7 @@ class EnvironmentModel(_Strict):
     disturbance_frame: Literal["B", "N"] = "B"
 
 
-class ObjectiveModel(_Strict):
+class ObjectiveModel(StrictModel):
     """YAML section; keys, units and defaults in ``docs/problem-schema.md``."""
 
     type: Literal["minimum_time", "minimum_energy", "weighted"]
@@ -318,7 +316,7 @@ def _solver_defaults():
 _SD = _solver_defaults()
 
 
-class SolverModel(_Strict):
+class SolverModel(StrictModel):
     """Defaults are those of :class:`attopt.problem.spec.SolverOptions` (one source of truth)."""
 
     method: Literal["multiple_shooting", "collocation"] = _SD["method"].value
@@ -332,7 +330,7 @@ class SolverModel(_Strict):
     verify_tolerance: float = _SD["verify_tolerance"]
 
 
-class ProblemFile(_Strict):
+class ProblemFile(StrictModel):
     """YAML section; keys, units and defaults in ``docs/problem-schema.md``."""
 
     name: str

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from typing import Annotated, List, Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
+
+from attopt.schema_base import StrictModel
 
 Vec3 = Annotated[List[float], Field(min_length=3, max_length=3)]
 Vec4 = Annotated[List[float], Field(min_length=4, max_length=4)]
@@ -17,7 +19,7 @@ PosFloat = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
 
 
-class _Strict(BaseModel):
+class _Strict(StrictModel):
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
