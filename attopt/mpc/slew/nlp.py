@@ -11,6 +11,7 @@ non-negative, which selects the target representative ``+q_f``. The caller flips
 """
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import casadi as ca
@@ -302,6 +303,8 @@ def build_nlp(problem, plant, N: int, *, T_scale: float, w_scale: float,
              "ipopt.max_iter": opts.max_iterations, "ipopt.tol": opts.tolerance,
              "ipopt.acceptable_tol": 1e3 * opts.tolerance, "ipopt.mu_strategy": "adaptive",
              "ipopt.linear_solver": "mumps"}
+    if logging.getLogger("attopt.ipopt").isEnabledFor(logging.DEBUG):  # attopt -vv
+        ipopt.update({"ipopt.print_level": 5, "print_time": True})
     ipopt.update(ipopt_options or {})
     solver = ca.nlpsol("slew", "ipopt", nlp, ipopt)
     return SlewNLP(solver, N, free_time, nx, nu, d, sx, su, sT, lbx, ubx,

@@ -6,8 +6,9 @@ Stages (all timings in ``Solution.stats['stages']``):
    perturbations (:mod:`attopt.mpc.slew.guess`) are solved on a coarse grid (at most 40
    intervals); the best converged one is kept.
 2. **Fine solve** on the requested ``intervals``, warm-started from the best coarse solution.
-3. **Between-node check**: the controls are re-integrated (DOP853); if a cone or rate constraint
-   is violated between nodes, every cone is tightened by the violation (plus a little) and the
+3. **Between-node check**: the controls are re-integrated (the adaptive integrator
+   :func:`attopt.dynamics.integrators.simulate_zoh`, tight tolerances); if a cone or rate
+   constraint is violated between nodes, every cone is tightened by the violation (plus a little) and the
    fine solve repeated, at most 3 times.
 4. **Refinement** (minimum time): switching-time optimisation when the solution is bang-bang
    with no active path constraint (kept only if it verifies), else local mesh refinement:
@@ -18,9 +19,15 @@ Stages (all timings in ``Solution.stats['stages']``):
 A failure raises :class:`~attopt.errors.SolverFailed` (optimiser) or
 :class:`~attopt.errors.VerificationFailed` (re-integration or constraints), unless
 ``allow_failure=True``, which returns the unsuccessful :class:`Solution` with a warning.
+The exception carries the evidence as ``err.solution`` (``None`` only when no candidate had
+finite values): the best candidate found, with ``stats['failed_stage']`` and the multi-start
+table; :meth:`Solution.save` writes it. Progress goes to the ``attopt.mpc.slew.solve`` logger
+(INFO: one line per optimiser run with its stage, multi-start k of n, refinement round, t_f and
+elapsed time).
 """
 from __future__ import annotations
 
+import logging
 import time
 import warnings
 
@@ -37,6 +44,8 @@ from attopt.mpc.slew.verify import verify_trajectory
 from attopt.problem.spec import ObjectiveKind
 
 __all__ = ["solve"]
+
+_log = logging.getLogger(__name__)  # progress: stage, multi-start k of n, refinement rounds
 
 _OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 COARSE_INTERVALS = 20
@@ -84,6 +93,8 @@ class _Context:
                                  [obj.final_time_s or 0.0]])
         self.stages = []
         self.iterations = 0
+        self.t0 = time.perf_counter()
+        self.failed_stage = None
 
     def nlp(self, N, margins=None, max_iter=None, fractions=None, warm=False):
         t0 = time.perf_counter()
@@ -117,6 +128,8 @@ class _Context:
         self.stages.append({"stage": label, "status": status, "iterations": it,
                             "objective": f, "final_time_s": float(T_opt),
                             "time_s": time.perf_counter() - t0})
+        _log.info("%s: %s, t_f %.9g s, %d iterations, %.2f s (elapsed %.1f s)", label, status,
+                  T_opt, it, time.perf_counter() - t0, time.perf_counter() - self.t0)
         ok = status in _OK and np.all(np.isfinite(Xo)) and np.all(np.isfinite(Uo))
         return ok, status, float(T_opt), Xo, Uo, f
 
@@ -139,17 +152,25 @@ def solve(problem, *, allow_failure: bool = False) -> Solution:
     nlp_c = ctx.nlp(Nc, max_iter=min(opts.max_iterations, MULTISTART_MAX_ITER))
     table = []
     best = None
-    for g in perturbed_guesses(problem, ctx.plant, Nc, n_starts, T=ctx.T_ref):
+    failed = []  # unconverged but finite candidates: the evidence of a failed multi-start
+    for k, g in enumerate(perturbed_guesses(problem, ctx.plant, Nc, n_starts, T=ctx.T_ref)):
         T0 = g.T if ctx.free_time else obj.final_time_s
-        ok, status, T, X, U, f = ctx.run(nlp_c, T0, g.X, g.U, f"start {g.label} N={Nc}")
+        ok, status, T, X, U, f = ctx.run(nlp_c, T0, g.X, g.U,
+                                         f"start {k + 1} of {n_starts} ({g.label}) N={Nc}")
         table.append({"guess": g.label, "status": status, "objective": f,
                       "final_time_s": T})
         if ok and (best is None or f < best[-1] - 1e-9):
             best = (T, X, U, f)
+        elif not ok and np.all(np.isfinite(X)) and np.all(np.isfinite(U)) and np.isfinite(T):
+            failed.append((T, X, U, f, status))
     if best is None:
         statuses = ", ".join(sorted({r["status"] for r in table}))
-        raise SolverFailed(f"no initial guess converged for '{problem.name}' "
-                           f"({len(table)} tried)", status=statuses)
+        msg = f"no initial guess converged for '{problem.name}' ({len(table)} tried)"
+        ctx.failed_stage = "multistart"
+        if not failed:
+            raise SolverFailed(msg, status=statuses)
+        T, X, U, f, _ = min(failed, key=lambda c: _candidate_error(ctx, *c[:3]))
+        return _finish(ctx, False, statuses, T, X, U, f, table, t_start, False, message=msg)
     T, X, U, f = best
 
     # ---- 2. fine grid --------------------------------------------------------------------
@@ -160,6 +181,7 @@ def solve(problem, *, allow_failure: bool = False) -> Solution:
         T, X, U = _resample(T, X, U, N)
         ok, status, T, X, U, f = ctx.run(nlp, T, X, U, f"fine N={N}")
         if not ok:
+            ctx.failed_stage = "fine grid"
             return _finish(ctx, False, status, T, X, U, f, table, t_start, allow_failure)
     else:
         status = next(s["status"] for s in reversed(ctx.stages) if "status" in s
@@ -195,6 +217,7 @@ def solve(problem, *, allow_failure: bool = False) -> Solution:
                                              f"{ {k: float(f'{m:.3g}') for k, m in margins.items()} }")
             t_nodes = nlp.node_times(T)
             if not ok:
+                ctx.failed_stage = "constraint tightening"
                 return _finish(ctx, False, status, T, X, U, f, table, t_start, allow_failure)
         if margins:
             refinement = dict(refinement, tightening=dict(margins))
@@ -330,7 +353,15 @@ def _local_mesh_refinement(ctx, T, X, U):
                                      "min_interval_s": float(T * np.min(frac))}
 
 
-def _finish(ctx, ok, status, T, X, U, f, table, t_start, allow_failure, t_nodes=None):
+def _candidate_error(ctx, T, X, U):
+    """How far an unconverged candidate is from a solution: its largest verification figure
+    (scaled defect, end attitude error in rad, worst constraint violation)."""
+    v = ctx.verify(np.linspace(0, T, len(U) + 1), X, U, samples=4)
+    return max(v.integration_defect, v.final_attitude_error_rad, v.max_constraint_violation)
+
+
+def _finish(ctx, ok, status, T, X, U, f, table, t_start, allow_failure, t_nodes=None,
+            message=None):
     problem, plant = ctx.problem, ctx.plant
     if t_nodes is None:
         t_nodes = np.linspace(0, T, len(U) + 1)
@@ -340,13 +371,16 @@ def _finish(ctx, ok, status, T, X, U, f, table, t_start, allow_failure, t_nodes=
              "solver": "ipopt", "stages": ctx.stages, "multistart": table,
              "eigenaxis_time_s": ctx.T_eig,
              "refinement": getattr(ctx, "refinement", {"method": "none"})}
+    if not ok or not ver.passed:
+        stats["failed_stage"] = ctx.failed_stage or ("optimiser" if not ok else "verification")
     sol = Solution(problem, success, status, float(f), float(t_nodes[-1]), t_nodes,
                    plant.x_layout.split(X), plant.u_layout.split(U), ver, stats)
     if not ok:
         if allow_failure:
             warnings.warn(f"slew '{problem.name}' not solved: {status}", RuntimeWarning)
             return sol
-        raise SolverFailed(f"slew '{problem.name}' was not solved", status=status, solution=sol)
+        raise SolverFailed(message or f"slew '{problem.name}' was not solved", status=status,
+                           solution=sol)
     if not ver.passed:
         msg = (f"slew '{problem.name}' failed verification: integration defect "
                f"{ver.integration_defect:.3g}, final attitude error "

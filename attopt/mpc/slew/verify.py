@@ -1,8 +1,8 @@
 """A-posteriori verification of a slew: accurate re-integration and fine-grid constraint checks.
 
-The optimiser's controls (piecewise constant) are re-integrated with scipy's DOP853 at tight
-tolerances; the *integration defect* is the largest difference between the re-integrated and the
-optimiser's states at the nodes (scaled per block: quaternion components, rad/s relative to the
+The optimiser's controls (piecewise constant) are re-integrated with the adaptive integrator
+:func:`attopt.dynamics.integrators.simulate_zoh` at tight tolerances; the *integration defect*
+is the largest difference between the re-integrated and the optimiser's states at the nodes (scaled per block: quaternion components, rad/s relative to the
 peak rate, actuator states relative to their bounds). Every path constraint is then evaluated on
 the dense re-integrated trajectory, between the nodes too, and the end conditions are checked.
 """
@@ -24,7 +24,7 @@ class Verification:
 
     Attributes
     ----------
-    integration_defect : max scaled node-state difference, optimiser vs DOP853 (-)
+    integration_defect : max scaled node-state difference, optimiser vs re-integration (-)
     final_attitude_error_rad, final_rate_error_rad_s : end-condition errors of the
         re-integrated trajectory
     violations : constraint name -> largest violation on the fine grid (in the constraint's
