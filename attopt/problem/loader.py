@@ -7,6 +7,7 @@ path, e.g. ``constraints.keep_out[0].half_angle_deg``) and what was expected; un
 from __future__ import annotations
 
 import difflib
+import re
 import typing
 from pathlib import Path
 
@@ -29,7 +30,7 @@ from attopt.problem.yaml_io import read_yaml
 from attopt.schema_base import NUMBER_ERROR, excerpt
 
 __all__ = ["load_problem", "problem_from_dict", "QUATERNION_TOLERANCE", "format_validation_error",
-           "validate_file_model"]
+           "validate_file_model", "yaml_field"]
 
 QUATERNION_TOLERANCE = 1e-3
 """A YAML quaternion whose norm is within this of 1 is normalised; a larger error is refused."""
@@ -178,18 +179,76 @@ def _end(m: S.EndModel) -> BoundaryCondition:
     return BoundaryCondition(att, rate, states)
 
 
-_YAML_STATE_KEYS = {"h_w": "wheel_momentum_Nms", "delta": "gimbal_angles"}
-
-# spec field -> YAML key, so that errors raised by the actuator specs name the key the user wrote
+# THE mapping from the field names of the spec objects (SI, internal) to the YAML key the user
+# wrote, for every error raised while the specs are built. A tuple lists the alternative keys
+# (units) of one quantity: the one present in the user's mapping is named.
 _SPEC_TO_YAML = {
+    # rigid body, boundary conditions
+    "inertia": "inertia_kg_m2", "rate": ("rate_rad_s", "rate_deg_s"),
+    "h_w": "wheel_momentum_Nms", "delta": ("gimbal_angles_rad", "gimbal_angles_deg"),
+    # actuators
     "elevation_rad": "pyramid_elevation_deg", "spin_inertia_kgm2": "spin_inertia_kg_m2",
-    "saturation_speed_rad_s": "saturation_speed_(rad_s|rpm)",
-    "knee_speed_rad_s": "knee_speed_(rad_s|rpm)", "beta_rad": "skew_angle_deg",
-    "max_gimbal_rate_rad_s": "max_gimbal_rate_(rad_s|deg_s)",
-    "gimbal_axes_B": "gimbal_axes_B",
+    "saturation_speed_rad_s": ("saturation_speed_rad_s", "saturation_speed_rpm"),
+    "knee_speed_rad_s": ("knee_speed_rad_s", "knee_speed_rpm"), "beta_rad": "skew_angle_deg",
+    "max_gimbal_rate_rad_s": ("max_gimbal_rate_rad_s", "max_gimbal_rate_deg_s"),
     "positions_B": "positions_m", "com_B": "com_m", "index": "failed",
-    "positions_B/directions_B": "positions_m/directions_B", "a_m": "orbit", "e": "orbit",
+    "positions_B/directions_B": "positions_m",
+    # cones and rate limits
+    "half_angle": ("half_angle_deg", "half_angle_rad"),
+    "max_rate": ("max_rate_rad_s", "max_rate_deg_s"),
+    "max_rate_norm": ("max_rate_norm_rad_s", "max_rate_norm_deg_s"),
+    # orbit (KeplerOrbit fields, raised under 'environment')
+    "a_m": ("orbit.altitude_km", "orbit.semi_major_axis_km"), "e": "orbit.eccentricity",
+    "i_rad": "orbit.inclination_deg", "raan_rad": "orbit.raan_deg",
+    "argp_rad": "orbit.arg_perigee_deg", "M0_rad": "orbit.mean_anomaly_deg",
 }
+# spec fields whose YAML key lives elsewhere in the file
+_SPEC_TO_YAML_ABSOLUTE = {"initial_gimbal_rad": ("initial.gimbal_angles_rad",
+                                                  "initial.gimbal_angles_deg")}
+
+_PATH_PART = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
+
+
+def _parts(path: str) -> list:
+    return [name if name else int(idx) for name, idx in _PATH_PART.findall(path)]
+
+
+def _lookup(data, parts):
+    for p in parts:
+        if isinstance(p, int):
+            data = data[p] if isinstance(data, list) and -len(data) <= p < len(data) else None
+        else:
+            data = data.get(p) if isinstance(data, dict) else None
+    return data
+
+
+def _join(parts) -> str:
+    return _loc_to_path(tuple(parts))
+
+
+def yaml_field(field: str | None, data) -> str | None:
+    """The YAML path the user wrote for an internal spec ``field`` (dotted, e.g.
+    ``environment.i_rad`` -> ``environment.orbit.inclination_deg``); ``data`` is the parsed
+    document, used to pick the unit alternative that is present. Paths already in YAML terms
+    are returned unchanged."""
+    if not field:
+        return field
+    parts = _parts(field)
+    if not parts or isinstance(parts[-1], int):
+        return field
+    head, leaf = parts[:-1], parts[-1]
+    if leaf in _SPEC_TO_YAML_ABSOLUTE:
+        head, target = [], _SPEC_TO_YAML_ABSOLUTE[leaf]
+    elif leaf in _SPEC_TO_YAML and _lookup(data, parts) is None:
+        target = _SPEC_TO_YAML[leaf]
+    else:
+        return field
+    options = target if isinstance(target, tuple) else (target,)
+    for opt in options:
+        cand = head + _parts(opt)
+        if _lookup(data, cand) is not None:
+            return _join(cand)
+    return _join(head + _parts(options[0]))
 
 
 def _cone(m: S.ConeModel, kind: ConeKind) -> Cone:
@@ -276,8 +335,7 @@ def _rate_limit(c: S.ConstraintsModel):
         None if c.max_rate_norm_deg_s is None else float(np.radians(c.max_rate_norm_deg_s)))
     if per_axis is None and norm is None:
         return None
-    with _At("max_rate"):
-        return RateLimit(per_axis, norm)
+    return RateLimit(per_axis, norm)
 
 
 def validate_file_model(model: type, data, source: str):
@@ -336,17 +394,7 @@ def problem_from_dict(data, source: str = "<dict>") -> SlewProblem:
         problem.plant()  # actuator/boundary consistency is checked when the plant is built
         return problem
     except SpecError as err:
-        field = err.field
-        if field:
-            head, _, leaf = field.rpartition(".")
-            if leaf == "initial_gimbal_rad":  # given in the initial boundary condition
-                field = "initial.gimbal_angles_(deg|rad)"
-            elif leaf in _SPEC_TO_YAML:
-                field = (head + "." if head else "") + _SPEC_TO_YAML[leaf]
-        for block, key in _YAML_STATE_KEYS.items():
-            if field and field.endswith(f".{block}"):
-                field = field[: -len(block)] + key
-        raise type(err)(err.message, field=field, source=source) from None
+        raise type(err)(err.message, field=yaml_field(err.field, data), source=source) from None
 
 
 def load_problem(path) -> SlewProblem:

@@ -27,7 +27,14 @@ from attopt.environment.orbit import KeplerOrbit
 from attopt.errors import DimensionError, InfeasibleError, SpecError
 
 __all__ = ["ActuatorSet", "Attitude", "BoundaryCondition", "Cone", "ConeKind", "RateLimit", "ObjectiveKind",
-           "Objective", "Method", "SolverOptions", "Environment", "SlewProblem"]
+           "Objective", "Method", "SolverOptions", "Environment", "SlewProblem", "MIN_FINAL_TIME_S",
+           "MAX_FINAL_TIME_S"]
+
+MIN_FINAL_TIME_S = 1e-3
+"""Shortest final time the slew NLP represents (its lower bound on a free ``t_f``, s)."""
+
+MAX_FINAL_TIME_S = 1e9
+"""Longest final time accepted (s, about 32 years)."""
 
 
 def _vec(v, n, field_name, *, unit=False, positive=False):
@@ -39,10 +46,11 @@ def _vec(v, n, field_name, *, unit=False, positive=False):
     if positive and np.any(a <= 0):
         raise SpecError(f"components must be positive, got {a.tolist()}", field=field_name)
     if unit:
-        nrm = np.linalg.norm(a)
-        if nrm < 1e-12:
+        big = np.max(np.abs(a))
+        if big == 0:
             raise SpecError("direction must be a non-zero vector", field=field_name)
-        a = a / nrm
+        a = a / big  # scale first: the norm of [1e308, 0, 0] overflows, of [1e-200, 0, 0] is 0
+        a = a / np.linalg.norm(a)
     a.setflags(write=False)
     return a
 
@@ -148,7 +156,7 @@ class Cone:
                                                      unit=True))
         object.__setattr__(self, "direction_N", _vec(self.direction_N, 3, "direction_N",
                                                      unit=True))
-        if not (0 < self.half_angle_rad < np.pi):
+        if not (np.isfinite(self.half_angle_rad) and 0 < self.half_angle_rad < np.pi):
             raise SpecError(f"half angle must be in (0, 180) deg, got "
                             f"{np.degrees(self.half_angle_rad):.6g} deg", field="half_angle")
         if not isinstance(self.kind, ConeKind):
@@ -174,8 +182,9 @@ class RateLimit:
             v = np.broadcast_to(np.asarray(self.max_rad_s, dtype=float), (3,)) \
                 if np.ndim(self.max_rad_s) == 0 else self.max_rad_s
             object.__setattr__(self, "max_rad_s", _vec(v, 3, "max_rate", positive=True))
-        if self.max_norm_rad_s is not None and not self.max_norm_rad_s > 0:
-            raise SpecError("rate norm limit must be positive", field="max_rate_norm")
+        if self.max_norm_rad_s is not None and not (np.isfinite(self.max_norm_rad_s)
+                                                     and self.max_norm_rad_s > 0):
+            raise SpecError("rate norm limit must be positive and finite", field="max_rate_norm")
 
 
 class ObjectiveKind(enum.Enum):
@@ -214,10 +223,14 @@ class Objective:
                             field="final_time_s")
         for name in ("final_time_s", "max_final_time_s"):
             v = getattr(self, name)
-            if v is not None and not (np.isfinite(v) and v > 0):
-                raise SpecError(f"must be a positive time (s), got {v}", field=name)
-        if self.time_weight < 0 or self.energy_weight < 0:
-            raise SpecError("objective weights must be non-negative", field="time_weight")
+            if v is not None and not (np.isfinite(v) and MIN_FINAL_TIME_S <= v <= MAX_FINAL_TIME_S):
+                raise SpecError(f"must be a time in [{MIN_FINAL_TIME_S:g}, {MAX_FINAL_TIME_S:g}] s "
+                                f"(the range the slew NLP represents), got {v:.6g}", field=name)
+        for name in ("time_weight", "energy_weight"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise SpecError(f"objective weights must be finite and non-negative, got {v:.6g}",
+                                field=name)
         if self.kind is ObjectiveKind.WEIGHTED and self.time_weight == 0:
             raise SpecError("a weighted objective needs time_weight > 0 (else use "
                             "minimum_energy with a fixed final time)", field="time_weight")
@@ -267,8 +280,8 @@ class SolverOptions:
             if not (isinstance(v, int) and lo <= v <= hi):
                 raise SpecError(f"must be an integer in [{lo}, {hi}], got {v!r}", field=name)
         for name in ("tolerance", "verify_tolerance"):
-            if not 0 < getattr(self, name) < 1:
-                raise SpecError("must be in (0, 1)", field=name)
+            if not 1e-14 <= getattr(self, name) < 1:
+                raise SpecError("must be in [1e-14, 1)", field=name)
 
 
 @dataclass(frozen=True, slots=True)
@@ -341,6 +354,12 @@ class SlewProblem:
                 if np.linalg.norm(bc.omega_B) > self.rate_limit.max_norm_rad_s:
                     raise InfeasibleError(f"the {end} body rate norm exceeds the rate norm limit",
                                           field=f"{end}.rate")
+
+    @classmethod
+    def from_yaml(cls, path) -> "SlewProblem":
+        """Load and validate a problem file (:func:`attopt.problem.loader.load_problem`)."""
+        from attopt.problem.loader import load_problem
+        return load_problem(path)
 
     def plant(self):
         """The assembled :class:`attopt.dynamics.plant.Plant` of this problem (cached)."""
