@@ -95,11 +95,12 @@ def _unknown_key_message(key, allowed):
                 "(a bare number is never taken as degrees)")
     near = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.6)
     hint = f"; did you mean '{near[0]}'?" if near else ""
-    return f"unknown key '{key}'{hint} (allowed: {', '.join(allowed)})"
+    return f"unknown key {excerpt(key)}{hint} (allowed: {_clip(', '.join(allowed), 120)})"
 
 
 def format_validation_error(err: ValidationError, root: type, source: str) -> SpecError:
-    """One SpecError listing every problem pydantic found, each with its field path."""
+    """One short, one-line SpecError for what pydantic found: the problem with its YAML field
+    path, or the first two of several (and how many more); values are quoted as excerpts."""
     lines = []
     first_field = None
     for e in err.errors():
@@ -126,11 +127,22 @@ def format_validation_error(err: ValidationError, root: type, source: str) -> Sp
                 tag = got.get("type") if isinstance(got, dict) else got
                 msg = f"unknown actuator type {excerpt(tag)}; expected one of: {_ACTUATOR_TYPES}"
         first_field = first_field or field
-        lines.append(f"field '{field}': {msg}")
+        lines.append((field, msg))
+    # a misspelt required key shows up twice ("unknown key 'duraton_s'; did you mean
+    # 'duration_s'?" and "required key 'duration_s' is missing"): keep the suggestion only
+    suggested = {(f, m.split("did you mean '", 1)[1].split("'", 1)[0]) for f, m in lines
+                 if "did you mean '" in m}
+    lines = [(f, m) for f, m in lines
+             if not any(m == f"required key '{k}' is missing" and f == sf for sf, k in suggested)]
     if len(lines) == 1:
-        f, _, m = lines[0].partition(": ")
-        return SpecError(m, field=first_field, source=source)
-    return SpecError("invalid problem:\n  " + "\n  ".join(lines), source=source)
+        return SpecError(lines[0][1], field=lines[0][0], source=source)
+    shown = "; ".join(f"field '{f}': {_clip(m, 90)}" for f, m in lines[:2])
+    more = f" (and {len(lines) - 2} more)" if len(lines) > 2 else ""
+    return SpecError(f"{len(lines)} problems: {shown}{more}", source=source)
+
+
+def _clip(text: str, n: int) -> str:
+    return text if len(text) <= n else text[: n - 3] + "..."
 
 
 class _At:

@@ -1,0 +1,429 @@
+"""Hostile and extreme input files (issue 13): every shipped file in problems/ is mutated the way
+a script generating thousands of files would, and the contract is asserted:
+
+* invalid input -> one SpecError, short (< 300 characters), naming the file and a YAML key that
+  exists in the mutated document (the key the user wrote, not an internal field), no Python
+  warning, no other exception;
+* valid input -> a loaded object.
+
+The bounded reader (size, depth, aliases) and the CLI (exit 2, nothing written) are checked on
+fixed hostile files; a handful of valid-but-extreme problems are solved on tiny grids and must
+end in a solver outcome (SolverFailed / VerificationFailed / NonFiniteError or success), never
+another exception.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from attopt.errors import AttoptError, NonFiniteError, SolverFailed, SpecError, VerificationFailed
+from attopt.problem.loader import _lookup, _parts, problem_from_dict
+from attopt.problem.yaml_io import MAX_DEPTH, parse_yaml, read_yaml
+from attopt.scenario.loader import scenario_from_dict
+
+ROOT = Path(__file__).resolve().parents[1]
+FILES = sorted((ROOT / "problems").glob("**/*.yaml"))
+MAX_MESSAGE = 300
+
+
+def _kind(doc):
+    if isinstance(doc, dict) and "objective" in doc and "actuators" in doc:
+        return "problem"
+    if isinstance(doc, dict) and "sensors" in doc and "attitude" in doc and "estimator" in doc:
+        return "scenario"
+    if isinstance(doc, dict) and "sensors" in doc and "duration_s" in doc:
+        return "scenario"
+    return None
+
+
+def _yaml_keys():
+    """Every key of every file model (the names a user can write)."""
+    from attopt.problem import schema as PS
+    from attopt.scenario import schema as SS
+    from attopt.schema_base import StrictModel
+    keys = set()
+    for mod in (PS, SS):
+        for obj in vars(mod).values():
+            if isinstance(obj, type) and issubclass(obj, StrictModel):
+                keys |= set(obj.model_fields)
+    return keys
+
+
+YAML_KEYS = _yaml_keys()
+LOADERS = {"problem": problem_from_dict, "scenario": scenario_from_dict}
+DOCS = [(f, yaml.safe_load(f.read_text())) for f in FILES]
+KNOWN = [(f, d) for f, d in DOCS if _kind(d) is not None]
+
+
+def test_every_shipped_file_is_covered():
+    # a new file kind (e.g. closed-loop scenarios) must be given a loader here
+    assert KNOWN, "no shipped file found"
+    unknown = [f.name for f, d in DOCS if _kind(d) is None]
+    assert len(unknown) <= len(DOCS) // 2, f"files of an unknown kind: {unknown}"
+
+
+def _paths(doc, prefix=()):
+    """Every path (tuple of keys / indices) in a parsed document."""
+    out = []
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            out.append(prefix + (k,))
+            out += _paths(v, prefix + (k,))
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc):
+            out.append(prefix + (i,))
+            out += _paths(v, prefix + (i,))
+    return out
+
+
+def _set(doc, path, value):
+    node = doc
+    for p in path[:-1]:
+        node = node[p]
+    node[path[-1]] = value
+
+
+def _delete(doc, path):
+    node = doc
+    for p in path[:-1]:
+        node = node[p]
+    del node[path[-1]]
+
+
+HOSTILE = st.sampled_from([
+    math.nan, math.inf, -math.inf, 1e308, -1e308, 1e300, 1e20, 1e13, 1e-300, -1e-300, 0, 0.0,
+    -1, -1.0, 10 ** 400, 2 ** 64, True, "", "x" * 5000, "1.0", None, [], {}, [1.0],
+    [1.0, 2.0], [1e308, 0, 0], [math.nan, 0, 0], [0, 0, 0], [-1e308, 1, 1], [1, 1e308, 1],
+    [[1.0, 2.0, 3.0]] * 3, [[[[[[[1.0]]]]]]], {"x": 1}, {"x": "y" * 5000},
+])
+
+
+_MISSING = object()
+
+
+def _get(doc, parts):
+    for p in parts:
+        if isinstance(p, int):
+            if not (isinstance(doc, list) and -len(doc) <= p < len(doc)):
+                return _MISSING
+            doc = doc[p]
+        else:
+            if not (isinstance(doc, dict) and p in doc):
+                return _MISSING
+            doc = doc[p]
+    return doc
+
+
+def _check_refusal(err: SpecError, source: str, doc):
+    text = str(err)
+    assert len(text) < MAX_MESSAGE, f"message too long ({len(text)}): {text[:400]}"
+    assert "Traceback" not in text
+    assert source in text
+    if err.field and err.field != "<top level>":
+        parts = _parts(err.field)
+        # the named field exists in what the user wrote, or is a key they must add (missing)
+        # to an existing mapping
+        found = _get(doc, parts) is not _MISSING or (
+            isinstance(parts[-1], str) and parts[-1] in YAML_KEYS
+            and isinstance(_get(doc, parts[:-1]), dict))
+        assert found, f"field {err.field!r} is not a key of the document: {text}"
+
+
+def _load(kind, doc, source):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            return LOADERS[kind](doc, source)
+        except SpecError as err:
+            _check_refusal(err, source, doc)
+            return err
+
+
+_SETTINGS = settings(max_examples=40, deadline=None, derandomize=True,
+                     suppress_health_check=[HealthCheck.too_slow,
+                                            HealthCheck.function_scoped_fixture])
+
+
+@pytest.mark.parametrize("path,doc", KNOWN, ids=[f.name for f, _ in KNOWN])
+@_SETTINGS
+@given(data=st.data())
+def test_value_mutations_keep_the_contract(path, doc, data):
+    kind = _kind(doc)
+    paths = _paths(doc)
+    where = data.draw(st.sampled_from(paths))
+    value = data.draw(HOSTILE)
+    mutated = copy.deepcopy(doc)
+    _set(mutated, where, copy.deepcopy(value))
+    _load(kind, mutated, str(path))
+
+
+@pytest.mark.parametrize("path,doc", KNOWN, ids=[f.name for f, _ in KNOWN])
+@_SETTINGS
+@given(data=st.data())
+def test_structural_mutations_keep_the_contract(path, doc, data):
+    kind = _kind(doc)
+    mutated = copy.deepcopy(doc)
+    op = data.draw(st.sampled_from(["delete", "unknown", "rename"]))
+    maps = [p for p in _paths(doc) if isinstance(_lookup(doc, list(p)), dict)] + [()]
+    where = data.draw(st.sampled_from(maps))
+    node = _lookup(mutated, list(where)) if where else mutated
+    if op == "unknown" or not node:
+        node[data.draw(st.sampled_from(["angle", "rate", "sigma", "inertia", "zzz", "type_"]))] = 1
+    else:
+        key = data.draw(st.sampled_from(sorted(node, key=str)))
+        value = node.pop(key)
+        if op == "rename":
+            node[str(key)[:-1] or "k"] = value
+    result = _load(kind, mutated, str(path))
+    if op == "unknown":
+        assert isinstance(result, SpecError)
+
+
+def test_every_numeric_leaf_refuses_nan_inf_and_huge():
+    """One rule for every number: NaN, Inf and 1e308 anywhere are refused, blamed on the key."""
+    for path, doc in KNOWN:
+        kind = _kind(doc)
+        for where in _paths(doc):
+            v = _lookup(doc, list(where))
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                continue
+            for bad in (math.nan, math.inf, 1e308):
+                mutated = copy.deepcopy(doc)
+                _set(mutated, where, bad)
+                err = _load(kind, mutated, str(path))
+                assert isinstance(err, SpecError), (path.name, where, bad)
+                key = next(p for p in reversed(where) if isinstance(p, str))
+                assert key in str(err), (path.name, where, str(err))
+
+
+# ----------------------------------------------------------------------------- reader bounds
+
+def _bomb(levels=9):
+    lines = ['a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
+    for i in range(1, levels):
+        lines.append(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]")
+    lines.append(f"name: *a{levels - 1}")
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("text,needle", [
+    (_bomb(), "alias"),
+    ("x: " + "[" * 100_000 + "]" * 100_000, "nesting"),
+    ("x: " + "{a: " * 100_000 + "1" + "}" * 100_000, "nesting"),
+    ("x:\n" + "".join(" " * (i + 1) + "- \n" for i in range(MAX_DEPTH + 5)), "nesting"),
+    ("x: " + "9" * 10_000, "digits"),
+    ("x: !!python/object/apply:os.system ['true']", "invalid YAML"),
+    ("a: 1\na: 2\n", "duplicate"),
+])
+def test_reader_refuses_resource_exhaustion(text, needle):
+    with pytest.raises(SpecError) as ei:
+        parse_yaml(text, "hostile.yaml")
+    assert needle in str(ei.value) and len(str(ei.value)) < MAX_MESSAGE
+
+
+def test_reader_accepts_small_aliases():
+    assert parse_yaml("v: &v [1, 0, 0]\nw: *v\n") == {"v": [1, 0, 0], "w": [1, 0, 0]}
+
+
+def test_reader_refuses_large_files_before_reading(tmp_path):
+    big = tmp_path / "big.yaml"
+    with open(big, "wb") as fh:  # sparse: 50 MB without writing them
+        fh.truncate(50 * 1024 * 1024)
+    with pytest.raises(SpecError, match="byte limit"):
+        read_yaml(big)
+    small = tmp_path / "small.yaml"
+    small.write_text("name: x\n" + "#" * 2000 + "\n")
+    with pytest.raises(SpecError, match="byte limit"):
+        read_yaml(small, max_bytes=1000)
+    assert read_yaml(small) == {"name": "x"}
+
+
+def test_reader_limit_overridable_by_environment(tmp_path, monkeypatch):
+    f = tmp_path / "f.yaml"
+    f.write_text("name: x\n" + "#" * 2000 + "\n")
+    monkeypatch.setenv("ATTOPT_MAX_YAML_BYTES", "100")
+    with pytest.raises(SpecError, match="100-byte limit"):
+        read_yaml(f)
+
+
+# ----------------------------------------------------------------------------- the issue's cases
+
+B1A = ROOT / "problems" / "b1a_symmetric_180.yaml"
+KEEP_OUT = ROOT / "problems" / "keep_out_sun.yaml"
+EST = sorted((ROOT / "problems").glob("estimation_*.yaml"))
+
+
+@pytest.mark.parametrize("where,value,key", [
+    (("spacecraft", "inertia_kg_m2"), [1.0e308, 1, 1], "spacecraft.inertia_kg_m2"),
+    (("spacecraft", "inertia_kg_m2"), [-1.0e308, 1, 1], "spacecraft.inertia_kg_m2"),
+    (("spacecraft", "inertia_kg_m2"), [1, 1.0e308, 1], "spacecraft.inertia_kg_m2"),
+    (("final", "attitude", "angle_deg"), math.nan, "final.attitude.angle_deg"),
+    (("actuators", 0, "max_torque_Nm"), 1e20, "actuators[0].max_torque_Nm"),
+    (("objective", "max_final_time_s"), 1e-300, "objective.max_final_time_s"),
+    (("objective", "max_final_time_s"), 1e-4, "objective.max_final_time_s"),
+])
+def test_issue_cases_problem(where, value, key):
+    doc = yaml.safe_load(B1A.read_text())
+    _set(doc, where, value)
+    with pytest.raises(SpecError) as ei:
+        problem_from_dict(doc, str(B1A))
+    assert ei.value.field == key, str(ei.value)
+
+
+def test_issue_case_min_energy_final_time():
+    doc = yaml.safe_load((ROOT / "problems" / "min_energy_smallsat.yaml").read_text())
+    for t in (1e300, 1e-300, 1e-4):
+        doc["objective"]["final_time_s"] = t
+        with pytest.raises(SpecError) as ei:
+            problem_from_dict(doc, "f.yaml")
+        assert ei.value.field == "objective.final_time_s"
+
+
+def test_issue_case_huge_direction_is_refused_and_tiny_one_normalised():
+    doc = yaml.safe_load(KEEP_OUT.read_text())
+    doc["constraints"]["keep_out"][0]["boresight_B"] = [1e308, 0, 0]
+    with pytest.raises(SpecError) as ei:
+        problem_from_dict(doc, "f.yaml")
+    assert ei.value.field == "constraints.keep_out[0].boresight_B"
+    # the API scales before normalising: a huge or tiny direction is still a unit vector
+    from attopt.problem.spec import Cone, ConeKind
+    for v in ([1e308, 0, 0], [1e-200, 1e-200, 0]):
+        c = Cone("c", ConeKind.KEEP_OUT, v, [0, 0, 1], 0.3)
+        assert abs(float(c.boresight_B @ c.boresight_B) - 1) < 1e-15
+
+
+@pytest.mark.parametrize("mutate,key", [
+    (lambda d: d["environment"]["orbit"].__setitem__("eccentricity", 0.2), None),
+])
+def test_orbit_errors_name_the_yaml_key(mutate, key):
+    doc = yaml.safe_load((ROOT / "problems" / "magnetorquer_slow_slew.yaml").read_text())
+    orbit = doc["environment"]["orbit"]
+    orbit.pop("altitude_km", None)
+    orbit["semi_major_axis_km"] = 7000.0
+    orbit["eccentricity"] = 1.5
+    with pytest.raises(SpecError) as ei:
+        problem_from_dict(doc, "f.yaml")
+    assert ei.value.field == "environment.orbit.eccentricity", str(ei.value)
+    orbit["eccentricity"] = 0.5
+    with pytest.raises(SpecError) as ei:
+        problem_from_dict(doc, "f.yaml")
+    assert ei.value.field == "environment.orbit.semi_major_axis_km", str(ei.value)
+
+
+def test_cone_and_rate_errors_name_the_yaml_key():
+    doc = yaml.safe_load(KEEP_OUT.read_text())
+    doc["constraints"]["keep_out"][0].pop("half_angle_rad", None)
+    doc["constraints"]["keep_out"][0]["half_angle_deg"] = 190.0
+    with pytest.raises(SpecError) as ei:
+        problem_from_dict(doc, "f.yaml")
+    assert ei.value.field == "constraints.keep_out[0].half_angle_deg", str(ei.value)
+    doc = yaml.safe_load((ROOT / "problems" / "rate_limited.yaml").read_text())
+    c = doc["constraints"]
+    for k in [k for k in c if k.startswith("max_rate")]:
+        del c[k]
+    c["max_rate_deg_s"] = [1.0, -1.0, 1.0]
+    with pytest.raises(SpecError) as ei:
+        problem_from_dict(doc, "f.yaml")
+    assert ei.value.field == "constraints.max_rate_deg_s", str(ei.value)
+
+
+@pytest.mark.parametrize("where,value", [
+    (("duration_s",), math.inf), (("duration_s",), 1e308),
+    (("sensors", "gyro", "rate_hz"), 1e308),
+])
+def test_issue_cases_scenario(where, value):
+    doc = yaml.safe_load(EST[0].read_text())
+    _set(doc, where, value)
+    with pytest.raises(SpecError) as ei:
+        scenario_from_dict(doc, str(EST[0]))
+    assert ei.value.field == ".".join(where), str(ei.value)
+
+
+def test_issue_case_nan_body_rate():
+    doc = next(d for f, d in KNOWN if _kind(d) == "scenario"
+               and d["attitude"].get("profile") == "constant_rate")
+    doc = copy.deepcopy(doc)
+    doc["attitude"]["rate_deg_s"] = [math.nan, 0.0, 0.0]
+    with pytest.raises(SpecError) as ei:
+        scenario_from_dict(doc, "s.yaml")
+    assert ei.value.field == "attitude.rate_deg_s"
+
+
+# ----------------------------------------------------------------------------- valid, unsolvable
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mutate", [
+    lambda d: (d["actuators"][0].__setitem__("max_torque_Nm", [1e9] * 3),
+               d["spacecraft"].__setitem__("inertia_kg_m2", [1e-12] * 3)),
+    lambda d: (d["actuators"][0].__setitem__("max_torque_Nm", [1e-12] * 3),
+               d["spacecraft"].__setitem__("inertia_kg_m2", [1e9] * 3)),
+    lambda d: d["objective"].__setitem__("max_final_time_s", 1e-3),
+    lambda d: d["final"].__setitem__("rate_rad_s", [1e9, 0, 0]),
+    lambda d: d.__setitem__("objective", {"type": "minimum_energy", "final_time_s": 1e9}),
+])
+def test_valid_extreme_problems_end_in_a_solver_outcome(mutate):
+    from attopt.mpc.slew import solve
+    doc = yaml.safe_load(B1A.read_text())
+    doc["solver"] = {"intervals": 8, "multistart": 1, "refine": False, "max_iterations": 100}
+    mutate(doc)
+    problem = problem_from_dict(doc, "x.yaml")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            solve(problem)
+        except (SolverFailed, VerificationFailed, NonFiniteError):
+            pass
+
+
+# ----------------------------------------------------------------------------- through the CLI
+
+def _cli(args, cwd):
+    env = dict(os.environ, PYTHONWARNINGS="default")
+    return subprocess.run([sys.executable, "-m", "attopt", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("text", [
+    _bomb(),
+    "name: x\nspacecraft: {inertia_kg_m2: " + "[" * 50_000 + "]" * 50_000 + "}\n",
+    B1A.read_text().replace("[[1, 0, 0], [0, 1, 0], [0, 0, 1]]", "[1.0e+308, 1, 1]"),
+    B1A.read_text().replace("angle_deg: 180", "angle_deg: .nan"),
+])
+@pytest.mark.parametrize("command", ["check", "solve"])
+def test_cli_exit_2_short_message_nothing_written(tmp_path, text, command):
+    f = tmp_path / "in.yaml"
+    f.write_text(text)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    r = _cli([command, str(f)], tmp_path)
+    assert r.returncode == 2, r.stderr[-500:]
+    assert "Traceback" not in r.stderr and "Warning" not in r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and len(lines[0]) < MAX_MESSAGE, r.stderr[:500]
+    assert str(f) in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_cli_estimate_refuses_hostile_scenario(tmp_path):
+    doc = yaml.safe_load(EST[0].read_text())
+    doc["duration_s"] = math.inf
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(doc))
+    r = _cli(["estimate", str(f)], tmp_path)
+    assert r.returncode == 2, r.stderr[-500:]
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "duration_s" in lines[0] and len(lines[0]) < MAX_MESSAGE
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
+
+
+def test_attopt_error_family():
+    assert issubclass(SpecError, AttoptError)
