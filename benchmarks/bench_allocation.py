@@ -5,27 +5,30 @@ seed uniformly in |T_j| <= 0.25 N m. attopt's convention: the wheels' body torqu
 (u = motor torque on the wheels); the box and the limits are symmetric, so every figure equals
 the one for ``A u`` with ``u -> -u``.
 
-Figures: median / p99 / max us per allocation (whole ``allocate()`` call including attopt's
-Python wrapper and result object; default allocator and, beside it, the same QP with every
-command sent through warm-started OSQP), max |(-A) u - T| over the feasible
-commands, max limit violation, and for the infeasible ones the angle between the achieved and
-the commanded torque; the clipped pseudo-inverse beside it. Timing: ``time.perf_counter``
+Figures, one row each for the clipped pseudo-inverse, the default allocator (closed forms where
+they verifiably solve the QP, else the default backend DAQP) and the same QP with every command
+sent through each available backend (``daqp`` direct, every ``qpsolvers:<name>``; the
+qpsolvers rows on the first --n-slow commands, as qpsolvers' OSQP is set up on every call):
+median / p99 / max us per allocation (whole ``allocate()`` call including attopt's Python
+wrapper and result object), max |(-A) u - T| over the feasible commands, max limit violation,
+for the infeasible ones the angle between the achieved and the commanded torque, and the
+largest difference to the default allocator's commands. Timing: ``time.perf_counter``
 around each call, after 200 warm-up calls, single process.
 
-Run: ``python benchmarks/bench_allocation.py [--n 10000] [--seed 3]``
+Run: ``python benchmarks/bench_allocation.py [--n 10000] [--seed 3] [--n-slow 1000]``
 """
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import os
 import platform
 import time
 
 import numpy as np
-import osqp
 
 from attopt.actuators.wheels import WheelArraySpec
-from attopt.mpc.allocation import WheelAllocator
+from attopt.mpc.allocation import WheelAllocator, available_backends
 
 
 def _stats_us(t):
@@ -33,7 +36,27 @@ def _stats_us(t):
     return f"median {np.median(t):7.1f}  p99 {np.percentile(t, 99):7.1f}  max {t.max():8.1f}"
 
 
-def main(n: int = 10_000, seed: int = 3) -> dict:
+def _ver(mod):
+    try:
+        return importlib.metadata.version(mod)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def _run(alloc, Ts, warm=200):
+    """Time ``alloc.allocate`` on each command after ``warm`` warm-up calls."""
+    for T in np.random.default_rng(99).uniform(-0.25, 0.25, (warm, 3)):
+        alloc.allocate(T)
+    t, res = [], []
+    for T in Ts:
+        t0 = time.perf_counter()
+        r = alloc.allocate(T)
+        t.append(time.perf_counter() - t0)
+        res.append(r)
+    return t, res
+
+
+def main(n: int = 10_000, seed: int = 3, n_slow: int = 1000) -> dict:
     a = 1 / np.sqrt(3)
     A = np.array([[-a, a, a, -a], [-a, -a, a, a], [a, a, a, a]])
     spec = WheelArraySpec(axes_B=A, spin_inertia_kgm2=0.01, max_torque_Nm=0.1,
@@ -43,25 +66,8 @@ def main(n: int = 10_000, seed: int = 3) -> dict:
     M = -A
     rng = np.random.default_rng(seed)
     Ts = rng.uniform(-0.25, 0.25, (n, 3))
-    for T in rng.uniform(-0.25, 0.25, (200, 3)):  # warm-up (imports, caches)
-        alloc.allocate(T)
 
-    t_qp, res = [], []
-    for T in Ts:
-        t0 = time.perf_counter()
-        r = alloc.allocate(T)
-        t_qp.append(time.perf_counter() - t0)
-        res.append(r)
-    # the same QP with every command sent through OSQP (closed-form shortcuts off)
-    slow = WheelAllocator(spec, shortcuts=False)
-    for T in rng.uniform(-0.25, 0.25, (200, 3)):
-        slow.allocate(T)
-    t_osqp, res_osqp = [], []
-    for T in Ts:
-        t0 = time.perf_counter()
-        r = slow.allocate(T)
-        t_osqp.append(time.perf_counter() - t0)
-        res_osqp.append(r)
+    t_qp, res = _run(alloc, Ts)
     P = spec.pinv()
     t_pi, u_pi = [], []
     for T in Ts:
@@ -70,62 +76,55 @@ def main(n: int = 10_000, seed: int = 3) -> dict:
         t_pi.append(time.perf_counter() - t0)
         u_pi.append(u)
     u_pi = np.array(u_pi)
-
     U = np.array([r.u for r in res])
     feas = np.array([r.feasible for r in res])
-    err = np.linalg.norm(U @ M.T - Ts, axis=1)
-    viol = max(0.0, float(np.max(np.abs(U)) - 0.1))
-    ang = np.array([r.angle_rad for r in res])
-    Tp = u_pi @ M.T
-    cosang = np.sum(Tp * Ts, 1) / (np.linalg.norm(Tp, axis=1) * np.linalg.norm(Ts, axis=1))
-    a_pi = np.arccos(np.clip(cosang, -1, 1))
-    err_pi = np.linalg.norm(Tp - Ts, axis=1)
     statuses = {}
     for r in res:
-        key = r.status.split(":")[0]
+        key = r.detail.split(", scaled by")[0]
         statuses[key] = statuses.get(key, 0) + 1
 
     print("B3 four-wheel pyramid allocation")
     print(f"machine: nproc={os.cpu_count()}  {platform.processor() or platform.machine()}  "
-          f"python {platform.python_version()}  numpy {np.__version__}  osqp {osqp.__version__}")
+          f"python {platform.python_version()}  numpy {np.__version__}  daqp "
+          f"{_ver('daqp')}  qpsolvers {_ver('qpsolvers')}  osqp {_ver('osqp')}")
     print("timing: time.perf_counter around each whole allocate() call (input checks, closed "
-          "form or OSQP update + warm-started solve, result object), 200 warm-up calls, "
-          "single process, 1 thread")
-    print(f"commands: {n} (seed {seed}), feasible {feas.sum()}, infeasible {(~feas).sum()}, "
-          f"statuses {statuses}")
-    print("QP allocator, default (exact closed forms where they exist - pseudo-inverse inside "
-          "the limits, unique facet vertex when saturated - else warm-started polished OSQP)")
-    print(f"                                   us/alloc: {_stats_us(t_qp)}")
-    print(f"   iterations median {np.median([r.iterations for r in res]):.0f}, "
-          f"p99 {np.percentile([r.iterations for r in res], 99):.0f}")
-    print(f"   max |(-A)u - T| over feasible: {err[feas].max():.3e} N m")
-    print(f"   max limit violation: {viol:.3e} N m")
-    print(f"   infeasible: angle(Au, T) max {np.degrees(ang[~feas].max()):.3e} deg, "
-          f"median {np.degrees(np.median(ang[~feas])):.3e} deg; mean scale "
-          f"{np.mean([r.scale for r in np.array(res)[~feas]]):.3f}")
-    U2 = np.array([r.u for r in res_osqp])
-    f2 = np.array([r.feasible for r in res_osqp])
-    a2 = np.array([r.angle_rad for r in res_osqp])
-    print(f"QP, OSQP on every call (shortcuts=False) us/alloc: {_stats_us(t_osqp)}")
-    print(f"   iterations median {np.median([r.iterations for r in res_osqp]):.0f}, p99 "
-          f"{np.percentile([r.iterations for r in res_osqp], 99):.0f}; same feasibility "
-          f"verdicts: {bool(np.all(f2 == feas))}; max |u - u_default| {np.abs(U2 - U).max():.2e}")
-    print(f"   max |(-A)u - T| over feasible: "
-          f"{np.linalg.norm(U2 @ M.T - Ts, axis=1)[f2].max():.3e} N m; max limit violation "
-          f"{max(0.0, float(np.abs(U2).max() - 0.1)):.3e} N m; infeasible angle max "
-          f"{np.degrees(a2[~f2].max()):.3e} deg")
-    print(f"pinv + clip                        us/alloc: {_stats_us(t_pi)}")
-    print(f"   max |(-A)u - T| over the QP-feasible: {err_pi[feas].max():.3e} N m "
-          f"({np.mean(err_pi[feas] > 1e-9) * 100:.1f}% of them not reproduced)")
-    print(f"   max limit violation: {max(0.0, np.abs(u_pi).max() - 0.1):.3e} N m")
-    print(f"   infeasible: angle(Au, T) max {np.degrees(a_pi[~feas].max()):.2f} deg, "
-          f"median {np.degrees(np.median(a_pi[~feas])):.2f} deg")
-    med, med_osqp = np.median(t_qp) * 1e6, np.median(t_osqp) * 1e6
-    print(f"issue-3 target (median < 50 us per warm-started QP allocation): default path "
-          f"{med:.1f} us ({'met' if med < 50 else 'NOT met'}); OSQP on every call "
-          f"{med_osqp:.1f} us ({'met' if med_osqp < 50 else 'NOT met'})")
+          "form or QP backend solve, result object), 200 warm-up calls, single process; the "
+          "machine is shared, so p99/max are pessimistic")
+    print(f"commands: {n} (seed {seed}), feasible {feas.sum()}, infeasible {(~feas).sum()}")
+    print(f"paths of the default allocator: {statuses}")
+    rows = [("pinv + clip (baseline)", t_pi, u_pi, None)]
+    rows.append((f"QPAllocator default (shortcuts, {alloc.qp.backend.name})", t_qp, U, res))
+    for name in available_backends():
+        slow = WheelAllocator(spec, shortcuts=False, backend=name)
+        m = n if name == "daqp" else min(n, n_slow)
+        t, rr = _run(slow, Ts[:m], warm=50)
+        rows.append((f"QP on every call, {name}", t, np.array([r.u for r in rr]), rr))
+    print(f"\n{'method':<44} {'median us':>9} {'p99 us':>8} {'max us':>9} {'n':>6} "
+          f"{'max|Au-T| feas':>14} {'max viol':>9} {'infeas max angle':>16} {'max|u-u_def|':>12}")
+    for name, t, Uk, rr in rows:
+        m = len(t)
+        err = np.linalg.norm(Uk @ M.T - Ts[:m], axis=1)
+        viol = max(0.0, float(np.max(np.abs(Uk)) - 0.1))
+        Ta = Uk @ M.T
+        ang = np.degrees(np.arctan2(np.linalg.norm(np.cross(Ta, Ts[:m]), axis=1),
+                                    np.sum(Ta * Ts[:m], 1)))
+        f = feas[:m]
+        if rr is not None:
+            same = np.array([r.feasible for r in rr])
+            assert np.all(same == f), name
+        t = np.asarray(t) * 1e6
+        print(f"{name:<44} {np.median(t):9.1f} {np.percentile(t, 99):8.1f} {t.max():9.1f} "
+              f"{m:6d} {err[f].max():14.2e} {viol:9.1e} {ang[~f].max():13.2e} deg "
+              f"{np.abs(Uk - U[:m]).max():12.1e}")
+    med, p99 = np.median(t_qp) * 1e6, np.percentile(t_qp, 99) * 1e6
+    print(f"\nB3 target (median <= 25 us, p99 <= 60 us per allocation, default path): median "
+          f"{med:.1f} us ({'met' if med <= 25 else 'NOT met'}), p99 {p99:.1f} us "
+          f"({'met' if p99 <= 60 else 'NOT met'})")
+    big = alloc.allocate([1e200, 0.0, 0.0])
+    print(f"huge command [1e200, 0, 0] N m: {big.status.name}, scale {big.scale:.4g}, achieved "
+          f"{big.achieved[0]:.4f} N m along it, angle {big.angle_rad:.1e} rad")
     _others(seed)
-    return dict(median_us=float(np.median(t_qp) * 1e6), p99_us=float(np.percentile(t_qp, 99) * 1e6))
+    return dict(median_us=float(med), p99_us=float(p99))
 
 
 def _others(seed: int, n: int = 2000) -> None:
@@ -158,5 +157,6 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--n-slow", type=int, default=1000)
     args = ap.parse_args()
-    main(args.n, args.seed)
+    main(args.n, args.seed, args.n_slow)

@@ -7,7 +7,9 @@ from scipy.optimize import linprog, lsq_linear, minimize
 
 from attopt.actuators.wheels import WheelArraySpec
 from attopt.errors import DimensionError, NonFiniteError, SpecError
-from attopt.mpc.allocation import QPAllocator, Saturation, WheelAllocator, weighted_pinv
+from attopt.mpc.allocation import (AllocationStatus, QPAllocator, Saturation, WheelAllocator,
+                                   weighted_pinv)
+from attopt.mpc.allocation.qp import QPOutcome
 
 LIM = dict(spin_inertia_kgm2=0.02, max_torque_Nm=0.1, max_momentum_Nms=2.0)
 PYR = WheelArraySpec.pyramid4(**LIM)
@@ -65,7 +67,7 @@ def test_feasible_commands_exact_within_limits_and_min_effort():
     paths = set()
     for T in TORQUES:
         r = alloc.allocate(T)
-        paths.add(r.status.split(" (")[-1])
+        paths.add(r.detail.split(" (")[-1])
         assert np.all(np.isfinite(r.u)) and np.all(np.abs(r.u) <= 0.1 + 1e-12)
         s_lp = _lp_max_scale(M, T, lo, hi)
         assert r.feasible == (s_lp >= 1 - 1e-9), (T, s_lp, r.status)
@@ -143,12 +145,13 @@ def test_never_nan_and_clear_failures(monkeypatch):
     r0 = alloc.allocate([0.0, 0.0, 0.0])
     assert r0.status == "zero command" and np.all(r0.u == 0)
 
-    def broken():
-        raise RuntimeError("solver exploded")
+    def broken(*args, **kwargs):
+        return QPOutcome(None, False, 3, "solver exploded")
 
-    monkeypatch.setattr(alloc.qp._qp, "solve", broken)
+    monkeypatch.setattr(alloc.qp.backend, "solve", broken)
     r = alloc.allocate([0.3, 0.0, 0.0])
-    assert r.status.startswith("fallback: clipped pseudo-inverse")
+    assert r.status is AllocationStatus.FALLBACK
+    assert r.detail == "fallback: clipped pseudo-inverse (solver exploded)"
     assert np.all(np.isfinite(r.u)) and np.all(np.abs(r.u) <= 0.1)
     assert not r.feasible
 

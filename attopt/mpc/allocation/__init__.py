@@ -1,8 +1,16 @@
 """Control allocation: actuator commands for a commanded body torque (and force).
 
-All allocators share :class:`QPAllocator` (warm-started OSQP; exact minimum effort when the
-command is feasible, direction-preserving scaling or least torque error when it is not; never
-NaN) and return an :class:`AllocationResult`.
+All allocators share :class:`QPAllocator` (exact minimum effort when the command is feasible,
+direction-preserving scaling or least torque error when it is not, any finite command; never
+NaN) and return an :class:`AllocationResult` whose ``status`` is an :class:`AllocationStatus`
+(``detail`` says how it was reached).
+
+core         :class:`QPAllocator`           the pipeline: scale, closed forms, QP
+geometry     attainable set (zonotope facets, support function, largest scale along T)
+shortcuts    closed-form / active-set solutions of the QP, used where verified
+qp           the QP formulation (written out) and its backends: ``"daqp"`` (default) or any
+             installed ``qpsolvers`` solver (``"qpsolvers:osqp"``, ...)
+result       :class:`AllocationResult`, :class:`AllocationStatus`, :class:`Saturation`
 
 wheels       :class:`WheelAllocator`        reaction wheels, speed/momentum-dependent limits
 cmg          :class:`CMGAllocator`          single-gimbal CMGs, linearised about current gimbals
@@ -25,11 +33,15 @@ direction kept)::
     (False, 0.7698, True)
 """
 from attopt.mpc.allocation.cmg import CMGAllocator
-from attopt.mpc.allocation.core import AllocationResult, QPAllocator, Saturation, weighted_pinv
+from attopt.mpc.allocation.core import QPAllocator
+from attopt.mpc.allocation.geometry import weighted_pinv
+from attopt.mpc.allocation.qp import available_backends
+from attopt.mpc.allocation.result import AllocationResult, AllocationStatus, Saturation
 from attopt.mpc.allocation.magnetic import MagneticAllocator
 from attopt.mpc.allocation.thrusters import ThrusterAllocator, ThrusterEffort
 from attopt.mpc.allocation.wheels import WheelAllocator
 
-__all__ = ["AllocationResult", "QPAllocator", "Saturation", "weighted_pinv", "WheelAllocator",
+__all__ = ["AllocationResult", "AllocationStatus", "QPAllocator", "Saturation", "weighted_pinv",
+           "available_backends", "WheelAllocator",
            "ThrusterAllocator", "ThrusterEffort", "MagneticAllocator",
            "CMGAllocator"]

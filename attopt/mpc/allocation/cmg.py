@@ -1,7 +1,7 @@
 """CMG gimbal-rate allocation, linearised about the current gimbal angles.
 
 At gimbal angles ``delta`` the body torque of gimbal rates ``delta_dot`` is ``-B(delta)
-delta_dot`` (:mod:`attopt.actuators.cmg`), so ``M = -B(delta)``, rewritten into the OSQP problem
+delta_dot`` (:mod:`attopt.actuators.cmg`), so ``M = -B(delta)``, rewritten into the QP
 at every call; limits ``|delta_dot| <= max_gimbal_rate``. Away from singularity and with no rate
 limit active the answer is the pseudo-inverse steering law; near a singularity the commanded
 torque may be beyond reach along the singular direction and the allocator returns the

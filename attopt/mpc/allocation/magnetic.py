@@ -2,7 +2,7 @@
 
 Commands ``u = [d (k coil dipoles, A m^2), tau_w (n wheel motor torques, N m)]`` give the body
 torque ``M(B_B) u = -[B_B x] C d - A tau_w`` (``m x B = -B x m``). ``M`` changes with the field,
-so it is passed at every call and written into the OSQP problem (matrix values only, the
+so it is passed at every call and written into the QP (matrix values only, the
 sparsity is fixed). Magnetorquers alone can never give the torque component along ``B``: the
 allocator then returns the least-error answer, which with no dipole limit active is the notes'
 cross-product law ``m = B x T / |B|^2``. With wheels the set is fully actuated (for x/y coils

@@ -1,4 +1,4 @@
-"""Reaction-wheel torque allocation (QP, warm-started OSQP) for a :class:`WheelArraySpec`.
+"""Reaction-wheel torque allocation (exact QP, :mod:`.qp` backends) for a :class:`WheelArraySpec`.
 
 The body torque of the motors is ``T_B = -A tau_w`` (:mod:`attopt.actuators.wheels`), so the
 effectiveness matrix is ``M = -A``. The command ``T_B`` is the torque the wheels must exert on
