@@ -65,7 +65,7 @@ class BodyTorqueModel(StrictModel):
     """YAML section; keys, units and defaults in ``docs/problem-schema.md``."""
 
     type: Literal["body_torque"]
-    max_torque_Nm: NumberOrVec3
+    max_torque_Nm: Optional[NumberOrVec3] = None  # either limit suffices (BodyTorqueSpec)
     max_norm_Nm: Optional[float] = None
 
 
