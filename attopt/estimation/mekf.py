@@ -46,14 +46,14 @@ steady state, where the filter is the optimal (Farrenkopf) one. Tested: 20 stars
 Robustness
 ----------
 * Missing measurements: pass ``None`` or any NaN and the update is skipped and counted
-  (``status = "missing"``). A non-finite gyro sample is replaced by the last good one (counted
+  (``status = UpdateStatus.MISSING``). A non-finite gyro sample is replaced by the last good one (counted
   as ``gyro_missing``).
 * Innovation gating: an update whose normalised innovation squared ``NIS = y^T S^-1 y`` exceeds
   the chi-square quantile ``gate_probability`` (dof = measurement dimension) is rejected and
   counted. After ``reset_after_rejections`` consecutive rejections of the same sensor the filter
   assumes that *it* is lost rather than the sensor: it re-opens its attitude covariance to
   ``max(sigma0_att_rad, |innovation|)`` per axis and takes the next measurement ungated
-  (``status = "reset"``).
+  (``status = UpdateStatus.RESET``).
 * No NaN leaves the filter unannounced: an update or propagation that would make the state or
   covariance non-finite raises :class:`NonFiniteError` and leaves the state unchanged.
 
@@ -65,6 +65,7 @@ of microseconds); its scalar quaternion arithmetic is the same as :mod:`attopt.d
 """
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
@@ -73,7 +74,7 @@ import numpy as np
 from attopt.dynamics.quaternion import check_unit_quaternion
 from attopt.errors import DimensionError, NonFiniteError, SpecError
 
-__all__ = ["MEKFConfig", "MEKF", "UpdateResult", "SensorStats", "rotation_vector"]
+__all__ = ["MEKFConfig", "MEKF", "UpdateResult", "UpdateStatus", "SensorStats", "rotation_vector"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -145,29 +146,46 @@ class MEKFConfig:
                                 f"{v!r}", field=name)
 
 
+class UpdateStatus(enum.StrEnum):
+    """Outcome of one measurement update (:attr:`UpdateResult.detail` says why).
+
+    A ``StrEnum``: each member equals its former status string (``"accepted"``, ...), so
+    ``res.status == "rejected"`` and tables keyed by those strings keep working.
+    """
+
+    ACCEPTED = "accepted"   # gated in and applied
+    REJECTED = "rejected"   # gated out (NIS above the chi-square quantile), not applied
+    MISSING = "missing"     # no data (None or NaN), not applied
+    RESET = "reset"         # accepted ungated after a filter reset (repeated rejections)
+
+
 @dataclass(frozen=True, slots=True)
 class UpdateResult:
     """Outcome of one measurement update.
 
     Attributes
     ----------
-    status : str
-        ``"accepted"``, ``"rejected"`` (gated out), ``"missing"`` (no data) or ``"reset"``
+    status : UpdateStatus
+        ``ACCEPTED``, ``REJECTED`` (gated out), ``MISSING`` (no data) or ``RESET``
         (accepted ungated after a filter reset).
     nis : float
         Normalised innovation squared (NaN when missing).
     innovation : ndarray, shape (m,)
         Measurement residual (rad): 2 tangent-plane components for a vector update, the 3
         rotation-vector components for a quaternion update (NaN when missing).
+    detail : str
+        Why, in words (e.g. the NIS against the gate, what was missing).
     """
 
-    status: str
+    status: UpdateStatus
     nis: float
     innovation: np.ndarray
+    detail: str = ""
 
     @property
     def accepted(self) -> bool:
-        return self.status in ("accepted", "reset")
+        """True when the measurement was applied (``ACCEPTED`` or ``RESET``)."""
+        return self.status is UpdateStatus.ACCEPTED or self.status is UpdateStatus.RESET
 
 
 @dataclass(slots=True)
@@ -455,6 +473,11 @@ class MEKF:
         PHt = P[:, :3] @ Hx.T
         return PHt, Hx @ PHt[:3]
 
+    def _missing(self, sensor, why):
+        self._stat(sensor).missing += 1
+        return UpdateResult(UpdateStatus.MISSING, math.nan, np.full(3, math.nan),
+                            f"missing: {why}")
+
     def _gate_and_apply(self, sensor, y, Hx, R, dim):
         """Common update: innovation y (m,), attitude Jacobian Hx (m x 3) or None for the
         identity (H = [Hx, 0]), noise R (m x m)."""
@@ -464,13 +487,14 @@ class MEKF:
         if Sinv is None:
             raise NonFiniteError(f"{sensor}: innovation covariance is not positive definite")
         nis = float(y @ Sinv @ y)
-        status = "accepted"
+        status = UpdateStatus.ACCEPTED
         if self.config.gating and not nis <= self._gate[dim]:
             st.consecutive_rejected += 1
             limit = self.config.reset_after_rejections
             if not (limit and st.consecutive_rejected > limit):
                 st.rejected += 1
-                return UpdateResult("rejected", nis, y)
+                return UpdateResult(UpdateStatus.REJECTED, nis, y,
+                                    f"gated out: NIS {nis:.4g} > {self._gate[dim]:.4g}")
             # the filter, not the sensor, is lost: re-open the attitude covariance to at least
             # the size of the innovation, so the next update is taken (ungated)
             s0 = max(self.config.sigma0_att_rad ** 2, float(y @ y))
@@ -480,7 +504,7 @@ class MEKF:
             P[0, 0] = P[1, 1] = P[2, 2] = s0
             self._P = P
             st.resets += 1
-            status = "reset"
+            status = UpdateStatus.RESET
             PHt, HPH = self._project(Hx)
             Sinv = _inv_sym(HPH + R)
             if Sinv is None:
@@ -512,10 +536,14 @@ class MEKF:
             raise NonFiniteError(f"{sensor}: update produced a non-finite state; state left "
                                  "unchanged")
         self._P, self._q, self._bias = P, q, bias
-        if status == "accepted":
+        if status is UpdateStatus.ACCEPTED:
             st.accepted += 1
+            detail = f"accepted: NIS {nis:.4g}"
+        else:
+            detail = (f"reset: filter re-opened after {self.config.reset_after_rejections} "
+                      f"rejections, taken ungated (NIS {nis:.4g})")
         st.consecutive_rejected = 0
-        return UpdateResult(status, nis, y)
+        return UpdateResult(status, nis, y, detail)
 
     def update_vector(self, b_B, r_N, sigma_rad: float, *, sensor: str = "vector",
                       normalize: bool = True) -> UpdateResult:
@@ -535,8 +563,7 @@ class MEKF:
             Name under which the update is counted and gated.
         """
         if b_B is None or r_N is None:
-            self._stat(sensor).missing += 1
-            return UpdateResult("missing", math.nan, np.full(3, math.nan))
+            return self._missing(sensor, "no vector (None)")
         bx, by, bz = _three(b_B, "b_B")
         rx, ry, rz = _three(r_N, "r_N")
         try:
@@ -545,8 +572,7 @@ class MEKF:
             raise SpecError(f"sigma_rad must be a number, got {sigma_rad!r}",
                             field="sigma_rad") from None
         if not all(math.isfinite(v) for v in (bx, by, bz, rx, ry, rz, sig)):
-            self._stat(sensor).missing += 1
-            return UpdateResult("missing", math.nan, np.full(3, math.nan))
+            return self._missing(sensor, "NaN or Inf in b_B, r_N or sigma_rad")
         if not sig > 0:
             raise SpecError(f"sigma_rad must be > 0, got {sigma_rad!r}", field="sigma_rad")
         nb = math.sqrt(bx * bx + by * by + bz * bz)
@@ -554,8 +580,7 @@ class MEKF:
         if nr == 0:
             raise SpecError("the reference direction r_N is the zero vector", field="r_N")
         if nb == 0:
-            self._stat(sensor).missing += 1
-            return UpdateResult("missing", math.nan, np.full(3, math.nan))
+            return self._missing(sensor, "b_B is the zero vector")
         if not normalize and abs(nb - 1) > 1e-6:
             raise SpecError("b_B is not a unit vector (pass normalize=True)", field="b_B")
         bx, by, bz = bx / nb, by / nb, bz / nb
@@ -603,15 +628,13 @@ class MEKF:
             Name under which the update is counted and gated.
         """
         if q_meas_BN is None:
-            self._stat(sensor).missing += 1
-            return UpdateResult("missing", math.nan, np.full(3, math.nan))
+            return self._missing(sensor, "no quaternion (None)")
         qm = (tuple(q_meas_BN.tolist()) if isinstance(q_meas_BN, np.ndarray)
               else tuple(float(v) for v in q_meas_BN))
         if len(qm) != 4:
             raise DimensionError("q_meas_BN must have 4 components", field="q_meas_BN")
         if not all(math.isfinite(v) for v in qm):
-            self._stat(sensor).missing += 1
-            return UpdateResult("missing", math.nan, np.full(3, math.nan))
+            return self._missing(sensor, "NaN or Inf in q_meas_BN")
         n = math.sqrt(qm[0] * qm[0] + qm[1] * qm[1] + qm[2] * qm[2] + qm[3] * qm[3])
         if abs(n - 1) > 1e-6:
             raise SpecError(f"q_meas_BN norm {n:.9g} is not 1 (scalar-last unit quaternion "
