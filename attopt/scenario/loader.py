@@ -52,7 +52,9 @@ from attopt.sensors.magnetometer import Magnetometer
 from attopt.sensors.star_tracker import StarTracker
 from attopt.sensors.sun_sensors import FourCellSunSensor
 
-__all__ = ["Scenario", "load_scenario", "scenario_from_dict"]
+__all__ = ["Scenario", "load_scenario", "scenario_from_dict", "load_any_scenario",
+           "any_scenario_from_dict", "validate_scenario_file", "build_environment",
+           "build_gyro", "build_sensors", "build_mekf"]
 
 ARCSEC = np.pi / (180 * 3600)
 DEG_H = np.pi / (180 * 3600)          # deg/h -> rad/s
@@ -107,6 +109,11 @@ class Scenario:
     wahba_sensors: tuple
     record_rate_hz: float
     settle_s: float
+
+    @classmethod
+    def from_yaml(cls, path) -> "Scenario":
+        """Load and validate a scenario file (same as :func:`load_scenario`)."""
+        return load_scenario(path)
 
 
 class _At:
@@ -168,29 +175,39 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
         raise err.located(source=source) from None
 
 
-def _build(m: S.ScenarioFile, source: str) -> Scenario:
+def build_environment(o: S.OrbitModel) -> Environment:
+    """The scenario's :class:`Environment` from its ``orbit`` section (circular orbit)."""
     with _At("orbit"):
-        o = m.orbit
         orbit = KeplerOrbit.circular(o.altitude_km * 1e3, np.deg2rad(o.inclination_deg),
                                      np.deg2rad(o.raan_deg), np.deg2rad(o.arg_latitude_deg))
-        env = (Environment(orbit) if o.epoch_jd is None
-               else Environment.from_epoch(orbit, epoch_jd=o.epoch_jd))
-    q0 = rate = None
-    if m.attitude.profile == "constant_rate":
-        with _At("attitude.q0_BN"):
-            q0 = check_unit_quaternion(np.array(m.attitude.q0_BN, float), tol=1e-3, field=None)
-        rate = np.deg2rad(np.array(m.attitude.rate_deg_s, float))
-    sen = m.sensors
+        return (Environment(orbit) if o.epoch_jd is None
+                else Environment.from_epoch(orbit, epoch_jd=o.epoch_jd))
+
+
+def build_gyro(g: S.GyroModel) -> GyroSpec:
+    """The gyro spec of a ``sensors.gyro`` section (SI)."""
     with _At("sensors.gyro"):
-        g = sen.gyro
-        gyro = GyroSpec(arw_rad_sqrt_s=g.arw_rad_sqrt_s, rrw_rad_s_sqrt_s=g.rrw_rad_s_sqrt_s,
+        return GyroSpec(arw_rad_sqrt_s=g.arw_rad_sqrt_s, rrw_rad_s_sqrt_s=g.rrw_rad_s_sqrt_s,
                         bias0_rad_s=np.array(g.bias_deg_h) * DEG_H, lsb_rad_s=g.lsb_rad_s,
                         rate_hz=g.rate_hz)
+
+
+def build_sensors(sen: S.SensorsModel, clock_hz: float, clock_name: str = "the gyro rate"
+                  ) -> dict:
+    """The sensors of a ``sensors`` section other than the gyro, by name; every rate must
+    divide ``clock_hz`` (the gyro rate of an estimation scenario, the loop rate of a closed
+    loop)."""
+    def _check(rate, field):
+        ratio = clock_hz / rate
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise SpecError(f"{rate:g} Hz must divide {clock_name} {clock_hz:g} Hz (the "
+                            "clock that drives the filter)", field=field)
+
     sensors = {}
     if sen.star_tracker is not None:
         with _At("sensors.star_tracker"):
             s = sen.star_tracker
-            _check_divides(s.rate_hz, g.rate_hz, "rate_hz")
+            _check(s.rate_hz, "rate_hz")
             with _At("boresight_B"):
                 mnt = Mounting.from_boresight(_unit(s.boresight_B, None),
                                               axis_S=StarTracker.BORESIGHT_S)
@@ -207,7 +224,7 @@ def _build(m: S.ScenarioFile, source: str) -> Scenario:
     if sen.sun_sensor is not None:
         with _At("sensors.sun_sensor"):
             s = sen.sun_sensor
-            _check_divides(s.rate_hz, g.rate_hz, "rate_hz")
+            _check(s.rate_hz, "rate_hz")
             with _At("boresight_B"):
                 mnt = Mounting.from_boresight(_unit(s.boresight_B, None))
             sensors["sun_sensor"] = FourCellSunSensor(
@@ -217,14 +234,15 @@ def _build(m: S.ScenarioFile, source: str) -> Scenario:
     if sen.magnetometer is not None:
         with _At("sensors.magnetometer"):
             s = sen.magnetometer
-            _check_divides(s.rate_hz, g.rate_hz, "rate_hz")
+            _check(s.rate_hz, "rate_hz")
             sensors["magnetometer"] = Magnetometer(sigma_T=s.sigma_nT * 1e-9,
                                                    bias_T=np.array(s.bias_nT) * 1e-9,
                                                    rate_hz=s.rate_hz)
-    if not sensors:
-        raise SpecError("at least one of star_tracker, sun_sensor, magnetometer is needed "
-                        "besides the gyro", field="sensors")
-    e = m.estimator
+    return sensors
+
+
+def build_mekf(e: S.EstimatorModel, g: S.GyroModel):
+    """``(MEKFConfig, initial_error_rad)`` of an ``estimator`` section with the gyro ``g``."""
     with _At("estimator.mekf"):
         k = e.mekf
         cfg = MEKFConfig(g.arw_rad_sqrt_s, g.rrw_rad_s_sqrt_s,
@@ -239,6 +257,28 @@ def _build(m: S.ScenarioFile, source: str) -> Scenario:
         if k.initial_error_deg > 180:
             raise SpecError("must be at most 180 deg", field="initial_error_deg")
         err0 = axis * np.deg2rad(k.initial_error_deg)
+    return cfg, err0
+
+
+def _build(m: S.ScenarioFile, source: str) -> Scenario:
+    if m.sensors.gyro is None:
+        raise SpecError("required key 'gyro' is missing (an estimation scenario's filter is "
+                        "driven by the gyro)", field="sensors")
+    env = build_environment(m.orbit)
+    q0 = rate = None
+    if m.attitude.profile == "constant_rate":
+        with _At("attitude.q0_BN"):
+            q0 = check_unit_quaternion(np.array(m.attitude.q0_BN, float), tol=1e-3, field=None)
+        rate = np.deg2rad(np.array(m.attitude.rate_deg_s, float))
+    sen = m.sensors
+    g = sen.gyro
+    gyro = build_gyro(g)
+    sensors = build_sensors(sen, g.rate_hz)
+    if not sensors:
+        raise SpecError("at least one of star_tracker, sun_sensor, magnetometer is needed "
+                        "besides the gyro", field="sensors")
+    e = m.estimator
+    cfg, err0 = build_mekf(e, g)
     st_out = sen.star_tracker.output if sen.star_tracker is not None else "quaternion"
     vector_sensors = [n for n in ("star_tracker", "sun_sensor", "magnetometer") if n in sensors
                       and (n != "star_tracker" or st_out == "star_vectors")]
@@ -301,3 +341,35 @@ def load_scenario(path) -> Scenario:
     """Read and validate an estimation scenario file (YAML)."""
     path = Path(path)
     return scenario_from_dict(read_yaml(path), str(path))
+
+
+def any_scenario_from_dict(data, source: str = "<dict>"):
+    """An estimation :class:`Scenario` (no ``controller`` section) or a closed-loop
+    :class:`attopt.simulation.build.SimulationScenario` (with one), from a parsed mapping."""
+    try:
+        m = validate_file_model(S.ScenarioFile, data, source)
+    except SpecError as err:
+        raise _one_line(err, source) if "\n" in err.message else err from None
+    try:
+        if m.controller is None:
+            return _build(m, source)
+        from attopt.simulation.build import build_simulation
+        return build_simulation(m, data, source)
+    except SpecError as err:
+        raise err.located(source=source) from None
+
+
+def load_any_scenario(path):
+    """Read and validate a scenario file of either kind (see :func:`any_scenario_from_dict`)."""
+    path = Path(path)
+    return any_scenario_from_dict(read_yaml(path), str(path))
+
+
+def validate_scenario_file(path) -> str:
+    """Validate a scenario file (either kind) without running it; returns a one-line summary.
+    Raises :class:`~attopt.errors.SpecError` naming the file and field (for ``attopt check``)."""
+    sc = load_any_scenario(path)
+    if isinstance(sc, Scenario):
+        return (f"{path}: OK: estimation scenario '{sc.name}', {sc.duration_s:g} s, sensors: "
+                f"gyro, {', '.join(sc.sensors)}")
+    return sc.describe()

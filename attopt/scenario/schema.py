@@ -1,4 +1,13 @@
-"""YAML schema of estimation scenarios (pydantic models; strict: unknown keys are refused).
+"""YAML schema of scenarios (pydantic models; strict: unknown keys are refused), documented key
+by key in ``docs/scenario-schema.md`` (generated from these models: ``python -m
+attopt.scenario.schema_doc``; a test keeps the two equal).
+
+One schema for both kinds of scenario: an *estimation* scenario (``attopt estimate``) flies a
+prescribed attitude (``attitude``) past its sensors and estimators; a *closed-loop* scenario
+(``attopt simulate``) is the same file with a ``controller`` (and ``spacecraft``,
+``actuators``, ``initial``, ``manoeuvre`` ...) instead of the prescribed attitude. The
+spacecraft, actuator and initial-state sections are those of the slew problems
+(:mod:`attopt.problem.schema`), so a problem's spacecraft can be pasted into a scenario.
 
 Keys carry their unit (``rate_deg_s``, ``sigma_cross_arcsec``, ``bias_deg_h``, ``sigma_nT``);
 a bare ``rate`` or ``sigma`` is refused and the loader says which unit-carrying keys exist.
@@ -11,6 +20,8 @@ from typing import Annotated, List, Literal, Optional
 
 from pydantic import ConfigDict, Field, model_validator
 
+from attopt.problem.schema import ActuatorModel, SpacecraftModel
+from attopt.problem.schema import EndModel as ProblemEnd
 from attopt.schema_base import StrictModel
 
 Vec3 = Annotated[List[float], Field(min_length=3, max_length=3)]
@@ -88,7 +99,7 @@ class MagnetometerModel(_Strict):
 
 
 class SensorsModel(_Strict):
-    gyro: GyroModel
+    gyro: Optional[GyroModel] = None
     star_tracker: Optional[StarTrackerModel] = None
     sun_sensor: Optional[SunSensorModel] = None
     magnetometer: Optional[MagnetometerModel] = None
@@ -114,6 +125,7 @@ class WahbaModel(_Strict):
 
 
 class EstimatorModel(_Strict):
+    navigation: Literal["mekf", "truth"] = "mekf"
     mekf: MEKFModel = MEKFModel()
     wahba: Optional[WahbaModel] = None
 
@@ -121,6 +133,129 @@ class EstimatorModel(_Strict):
 class OutputModel(_Strict):
     record_rate_hz: PosFloat = 1.0
     settle_s: NonNeg = 0.0
+    pointing_requirement_deg: Optional[PosFloat] = None
+
+
+# ------------------------------------------------------------------ closed-loop sections
+class SolarPressureModel(_Strict):
+    area_m2: NonNeg
+    cp_offset_m: Vec3
+    reflectivity: Annotated[float, Field(ge=0, le=1)] = 0.3
+
+
+class AerodynamicModel(_Strict):
+    area_m2: NonNeg
+    cp_offset_m: Vec3
+    drag_coefficient: NonNeg = 2.2
+    density_kg_m3: Optional[Annotated[float, Field(ge=0)]] = None
+
+
+class SimEnvironmentModel(_Strict):
+    gravity_gradient: bool = False
+    residual_dipole_Am2: Optional[Vec3] = None
+    solar_pressure: Optional[SolarPressureModel] = None
+    aerodynamic: Optional[AerodynamicModel] = None
+    disturbance_Nm: Optional[Vec3] = None
+    disturbance_frame: Literal["B", "N"] = "B"
+
+
+class PDModel(_Strict):
+    K_Nm: NonNeg
+    P_Nms: NonNeg
+    Ki_per_s: NonNeg = 0.0
+    integral_limit: PosFloat = 1e9
+    control_law_type: Literal[0, 1] = 0
+
+
+class BDotModel(_Strict):
+    gain_Am2_s_T: NonNeg = 1e5
+    bang_bang: bool = False
+
+
+class DumpingModel(_Strict):
+    gain_per_s: NonNeg
+    rate_hz: PosFloat = 1.0
+
+
+class ControllerModel(_Strict):
+    type: Literal["pd", "bdot", "slew_tracking", "nmpc"]
+    rate_hz: PosFloat
+    allocator: Literal["qp", "pinv"] = "qp"
+    pd: Optional[PDModel] = None
+    bdot: BDotModel = BDotModel()
+    nmpc: Optional[dict] = None
+    momentum_dumping: Optional[DumpingModel] = None
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.type in ("pd", "slew_tracking") and self.pd is None:
+            raise ValueError(f"controller type '{self.type}' needs a 'pd' section (K_Nm, P_Nms)")
+        if self.type == "nmpc" and self.nmpc is None:
+            raise ValueError("controller type 'nmpc' needs an 'nmpc' section "
+                             "(docs/nmpc-schema.md)")
+        return self
+
+
+class ManoeuvreModel(_Strict):
+    type: Literal["hold", "slew", "nadir", "detumble"]
+    target: Optional[ProblemEnd] = None
+    objective: Literal["minimum_time", "minimum_energy"] = "minimum_time"
+    final_time_s: Optional[PosFloat] = None
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.type in ("hold", "slew") and self.target is None:
+            raise ValueError(f"manoeuvre '{self.type}' needs a target (attitude: ...)")
+        if self.type in ("nadir", "detumble") and self.target is not None:
+            raise ValueError(f"manoeuvre '{self.type}' has no target")
+        return self
+
+
+class HardwareModel(_Strict):
+    delay_samples: Annotated[int, Field(ge=0, le=1000)] = 0
+    lsb: NonNeg = 0.0
+    modulation: Literal["none", "pwm", "pwpf"] = "none"
+    pwpf_Km: PosFloat = 4.5
+    pwpf_Tm_s: PosFloat = 0.15
+    pwpf_u_on: PosFloat = 0.45
+    pwpf_u_off: NonNeg = 0.15
+
+
+class HardwareSectionModel(_Strict):
+    reaction_wheels: Optional[HardwareModel] = None
+    cmg: Optional[HardwareModel] = None
+    magnetorquers: Optional[HardwareModel] = None
+    thrusters: Optional[HardwareModel] = None
+    body_torque: Optional[HardwareModel] = None
+
+
+class FaultModel(_Strict):
+    type: Literal["actuator_failure", "sensor_outage", "gyro_bias_jump"]
+    time_s: Optional[NonNeg] = None
+    actuator: Optional[Literal["reaction_wheels", "cmg", "magnetorquers", "thrusters"]] = None
+    index: Optional[Annotated[int, Field(ge=0, le=64)]] = None
+    detection_delay_s: NonNeg = 0.0
+    sensor: Optional[str] = None
+    start_s: Optional[NonNeg] = None
+    end_s: Optional[NonNeg] = None
+    delta_deg_h: Optional[Vec3] = None
+
+    @model_validator(mode="after")
+    def _check(self):
+        need = {"actuator_failure": ("actuator", "index", "time_s"),
+                "sensor_outage": ("sensor", "start_s", "end_s"),
+                "gyro_bias_jump": ("time_s", "delta_deg_h")}[self.type]
+        missing = [k for k in need if getattr(self, k) is None]
+        if missing:
+            raise ValueError(f"fault '{self.type}' needs {', '.join(missing)}")
+        if self.type == "sensor_outage" and self.end_s <= self.start_s:
+            raise ValueError("end_s must be after start_s")
+        return self
+
+
+class SimulationModel(_Strict):
+    rate_hz: PosFloat = 10.0
+    max_step_s: PosFloat = 0.02
 
 
 class ScenarioFile(_Strict):
@@ -129,7 +264,38 @@ class ScenarioFile(_Strict):
     seed: Annotated[int, Field(ge=0)]
     duration_s: PosFloat
     orbit: OrbitModel
-    attitude: AttitudeModel
-    sensors: SensorsModel
+    attitude: Optional[AttitudeModel] = None
+    sensors: SensorsModel = SensorsModel()
     estimator: EstimatorModel = EstimatorModel()
     output: OutputModel = OutputModel()
+    # closed loop (attopt simulate)
+    spacecraft: Optional[SpacecraftModel] = None
+    actuators: Optional[Annotated[List[ActuatorModel], Field(min_length=1)]] = None
+    initial: Optional[ProblemEnd] = None
+    environment: SimEnvironmentModel = SimEnvironmentModel()
+    controller: Optional[ControllerModel] = None
+    manoeuvre: Optional[ManoeuvreModel] = None
+    hardware: HardwareSectionModel = HardwareSectionModel()
+    faults: List[FaultModel] = []
+    simulation: SimulationModel = SimulationModel()
+
+    @model_validator(mode="after")
+    def _kind(self):
+        if self.controller is None:
+            if self.attitude is None:
+                raise ValueError("an estimation scenario needs 'attitude' (the prescribed "
+                                 "profile); a closed-loop scenario needs 'controller'")
+            extra = [k for k in ("spacecraft", "actuators", "initial", "manoeuvre")
+                     if getattr(self, k) is not None]
+            if extra:
+                raise ValueError(f"{', '.join(extra)} belong to a closed-loop scenario, which "
+                                 "needs a 'controller' section")
+        else:
+            if self.attitude is not None:
+                raise ValueError("a closed-loop scenario flies its own attitude: give "
+                                 "'initial' (and a 'manoeuvre'), not 'attitude'")
+            missing = [k for k in ("spacecraft", "actuators", "initial", "manoeuvre")
+                       if getattr(self, k) is None]
+            if missing:
+                raise ValueError(f"a closed-loop scenario needs {', '.join(missing)}")
+        return self

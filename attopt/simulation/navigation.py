@@ -1,0 +1,130 @@
+"""Navigation in the loop: perfect knowledge, or gyro + attitude sensors + MEKF.
+
+:class:`TruthNavigation` returns the true state (and the true field in B for magnetic laws).
+:class:`MEKFNavigation` flies the sensors of :mod:`attopt.sensors` sample by sample on the true
+state: at every gyro sample the MEKF (:class:`attopt.estimation.mekf.MEKF`) is propagated with
+the measured rate, then every sensor due at that instant updates it (a quaternion sensor with
+its covariance, a direction sensor with its ``u_B``, ``ref_N``, ``sigma_rad``); invalid samples
+and samples inside an outage window are missing measurements. The rate estimate is the gyro
+sample minus the estimated bias. The magnetometer's last valid sample is the field
+measurement handed to magnetic controllers.
+
+Faults: ``outages`` (sensor name -> list of ``(start_s, end_s)``) and ``bias_jumps`` (list of
+``(t_s, delta_B rad/s)``, added to the gyro output from ``t_s`` on, i.e. a step in the true bias).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from attopt.dynamics.quaternion import quat_rotate_to_body
+from attopt.simulation.controllers import Estimate
+
+__all__ = ["TruthNavigation", "MEKFNavigation"]
+
+
+def _actuator_states(plant, x):
+    return {b.name: x[plant.x_layout[b.name]].copy() for b in plant.x_layout.blocks[2:]}
+
+
+class TruthNavigation:
+    """Perfect navigation: the estimate is the truth."""
+
+    kind = "truth"
+
+    def __init__(self, plant, environment=None):
+        self.plant = plant
+        self.environment = environment
+        self.stats = {}
+
+    def estimate(self, t_s, x, env_now) -> Estimate:
+        xl = self.plant.x_layout
+        q, w = x[xl["q_BN"]], x[xl["omega_B"]]
+        B = None if env_now is None else quat_rotate_to_body(q, np.asarray(env_now.B_N))
+        return Estimate(t_s, q.copy(), w.copy(), _actuator_states(self.plant, x), B, x.copy())
+
+    def sigma_att_rad(self):
+        return np.zeros(3)
+
+
+class MEKFNavigation:
+    """Gyro + sensors + MEKF (see the module docstring). ``sensors``: name -> sensor with
+    ``measure(t, q, omega, env, rng)`` and ``rate_hz``; ``loop_rate_hz`` the loop's rate (every
+    sensor rate must divide it; checked by the loader)."""
+
+    kind = "mekf"
+
+    def __init__(self, plant, gyro_spec, sensors: dict, mekf_config, q0_est, rng, *,
+                 loop_rate_hz: float, outages=None, bias_jumps=()):
+        from attopt.estimation.mekf import MEKF
+        from attopt.sensors.gyro import Gyro
+        self.plant = plant
+        self.gyro = Gyro(gyro_spec, bias0_S=gyro_spec.bias0_rad_s)
+        self.gyro_every = int(round(loop_rate_hz / gyro_spec.rate_hz))
+        self.sensors = dict(sensors)
+        self.every = {n: int(round(loop_rate_hz / s.rate_hz)) for n, s in self.sensors.items()}
+        self.mekf = MEKF(mekf_config, q0_est)
+        self.rng = rng
+        self.outages = outages or {}
+        self.bias_jumps = list(bias_jumps)
+        self.dt_gyro = 1.0 / gyro_spec.rate_hz
+        self._w = np.zeros(3)
+        self._B = None
+        self._tick = 0
+        self.stats = {n: {"samples": 0, "valid": 0, "in_outage": 0} for n in self.sensors}
+
+    def _in_outage(self, name, t):
+        return any(a <= t < b for a, b in self.outages.get(name, ()))
+
+    def true_bias_B(self, t_s):
+        b = self.gyro.bias_S
+        b = np.zeros(3) if b is None else b
+        for tj, d in self.bias_jumps:
+            if t_s >= tj:
+                b = b + d
+        return b
+
+    def estimate(self, t_s, x, env_now) -> Estimate:
+        xl = self.plant.x_layout
+        q, w = x[xl["q_BN"]], x[xl["omega_B"]]
+        k = self._tick
+        self._tick += 1
+        if k % self.gyro_every == 0:
+            m = self.gyro.measure(t_s if t_s > 0 else 1e-9, q, w, None, self.rng)
+            wm = np.asarray(m.value, dtype=float)
+            for tj, d in self.bias_jumps:
+                if t_s >= tj:
+                    wm = wm + d
+            if k > 0:
+                self.mekf.propagate(wm if bool(m.valid) else None, self.dt_gyro)
+            if bool(m.valid):
+                self._w = wm
+            for name, s in self.sensors.items():
+                if k % self.every[name]:
+                    continue
+                st = self.stats[name]
+                st["samples"] += 1
+                if self._in_outage(name, t_s):
+                    st["in_outage"] += 1
+                    continue
+                meas = s.measure(t_s, q, w, env_now, self.rng)
+                if not bool(np.all(meas.valid)):
+                    continue
+                st["valid"] += 1
+                if getattr(meas, "cov_B", None) is not None and np.size(meas.value) == 4:
+                    self.mekf.update_quaternion(np.asarray(meas.value), R_B=np.asarray(meas.cov_B),
+                                                sensor=name)
+                elif getattr(meas, "u_B", None) is not None:
+                    if name == "magnetometer":
+                        self._B = np.asarray(meas.value, dtype=float)
+                    self.mekf.update_vector(np.asarray(meas.u_B), np.asarray(meas.ref_N),
+                                            float(np.max(meas.sigma_rad)), sensor=name)
+        h = _actuator_states(self.plant, x)
+        qe = self.mekf.q_BN
+        we = self._w - self.mekf.bias_B
+        xe = x.copy()
+        xe[xl["q_BN"]] = qe
+        xe[xl["omega_B"]] = we
+        return Estimate(t_s, qe, we, h, self._B, xe)
+
+    def sigma_att_rad(self):
+        return np.asarray(self.mekf.sigma_att_rad)
