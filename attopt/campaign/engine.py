@@ -1,0 +1,315 @@
+"""Run a campaign: one run (:func:`run_one`), and every run on local worker processes or on a
+``dask.distributed`` cluster (:func:`execute`), resumable from its results folder.
+
+* Local (default): ``concurrent.futures.ProcessPoolExecutor`` with a ``forkserver`` context
+  whose server has attopt preloaded (workers start in milliseconds); with one worker the runs
+  execute in the calling process. Nothing to start.
+* Cluster: ``execute(..., scheduler="tcp://host:8786")`` submits the same function to a
+  ``dask.distributed.Client``; the campaign is scattered once to every worker, each run is one
+  task, and results come back to the client, which alone writes files (workers need attopt, not
+  the results folder). Start a cluster with ``dask scheduler`` and, on each machine,
+  ``dask worker tcp://host:8786 --nworkers auto --nthreads 1``.
+
+Whatever runs where, run ``i`` is drawn from the campaign seed and ``i`` only
+(:meth:`attopt.campaign.spec.Campaign.draw`), so the results are bit-identical for any number
+of workers and any completion order. Each finished run is written at once, atomically
+(:class:`attopt.campaign.store.RunStore`); a killed campaign loses only the runs in flight, and
+running it again skips the runs already in the folder. A run that raises is recorded with its
+index, seed and error; it does not stop the campaign.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import enum
+import multiprocessing
+import os
+import sys
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+from attopt.campaign.runners import evaluate, prepare
+from attopt.errors import SpecError
+
+__all__ = ["RunStatus", "RunRecord", "run_one", "execute", "default_workers"]
+
+
+class RunStatus(enum.Enum):
+    """Outcome of one run; the record's ``detail`` says more (the error, for a failure)."""
+
+    OK = "ok"
+    FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One finished run.
+
+    Attributes
+    ----------
+    index : int
+    status : RunStatus
+    detail : str
+        ``""`` or the one-line error (``SolverFailed: ...``).
+    error_type : str or None
+    traceback : str or None
+        The last frames of the traceback of a failed run.
+    params : dict
+        Drawn parameters, column -> float (see :mod:`attopt.campaign.dispersions`).
+    figures : dict
+        Summary figures, name -> float (see :mod:`attopt.campaign.runners`).
+    histories : dict or None
+        Name -> 1-D array; ``t_s`` is the time axis (s).
+    seed : int
+        The campaign seed; with ``spawn_key`` it re-creates the run
+        (``SeedSequence(seed, spawn_key=spawn_key)``).
+    spawn_key : tuple
+    noise_seed : int or None
+        The scenario seed written into the drawn document.
+    wall_s : float
+        Wall-clock time of the run (s); the only field that differs between repetitions.
+    """
+
+    index: int
+    status: RunStatus
+    detail: str
+    error_type: str | None
+    traceback: str | None
+    params: dict
+    figures: dict
+    histories: dict | None
+    seed: int
+    spawn_key: tuple
+    noise_seed: int | None
+    wall_s: float
+
+    @property
+    def ok(self) -> bool:
+        return self.status is RunStatus.OK
+
+
+def _one_line(err: BaseException) -> str:
+    text = " ".join(str(err).split())
+    if len(text) > 2000:
+        text = text[:1997] + "..."
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
+
+
+def run_one(campaign, index: int) -> RunRecord:
+    """Draw, validate and evaluate run ``index`` of ``campaign`` (prepared, see
+    :func:`attopt.campaign.runners.prepare`). Never raises for a failing run: the error is
+    recorded in the returned :class:`RunRecord`."""
+    t0 = time.perf_counter()
+    params, noise = {}, None
+    try:
+        draw = campaign.draw(index)
+        params, noise = draw.params, draw.noise_seed
+        out = evaluate(campaign, draw)
+        return RunRecord(int(index), RunStatus.OK, "", None, None, params, out.figures,
+                         out.histories, campaign.seed, (int(index),), noise,
+                         time.perf_counter() - t0)
+    except Exception as err:  # noqa: BLE001 - a failing run is data, recorded with its error
+        tb = "".join(traceback.format_exception(type(err), err, err.__traceback__, limit=-6))
+        return RunRecord(int(index), RunStatus.FAILED, _one_line(err), type(err).__name__, tb,
+                         params, {}, None, campaign.seed, (int(index),), noise,
+                         time.perf_counter() - t0)
+
+
+# ---- local worker processes ------------------------------------------------------------------
+
+_WORKER_CAMPAIGN = None
+
+
+def _init_worker(campaign):
+    global _WORKER_CAMPAIGN
+    _WORKER_CAMPAIGN = campaign
+
+
+def _run_in_worker(index):
+    return run_one(_WORKER_CAMPAIGN, index)
+
+
+def default_workers() -> int:
+    """The local cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _context():
+    methods = multiprocessing.get_all_start_methods()
+    if "forkserver" in methods:
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["attopt.campaign.engine"])
+        return ctx
+    return multiprocessing.get_context("spawn")  # pragma: no cover - Windows
+
+
+def _local(campaign, todo, workers, on_record):
+    if workers == 1:
+        for i in todo:
+            on_record(run_one(campaign, i))
+        return
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context(),
+                                initializer=_init_worker, initargs=(campaign,)) as pool:
+        pending = {}
+        queue = iter(todo)
+        window = 2 * workers
+        try:
+            for i in queue:
+                pending[pool.submit(_run_in_worker, i)] = i
+                if len(pending) >= window:
+                    break
+            while pending:
+                done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+                for fut in done:
+                    i = pending.pop(fut)
+                    try:
+                        rec = fut.result()
+                    except cf.process.BrokenProcessPool:
+                        raise SpecError("a worker process died (killed, or crashed in native "
+                                        f"code) while running run {i} or its neighbours; the "
+                                        "finished runs are saved: run the same command again "
+                                        "to resume, with --workers 1 to find the run",
+                                        field="--workers") from None
+                    on_record(rec)
+                    nxt = next(queue, None)
+                    if nxt is not None:
+                        pending[pool.submit(_run_in_worker, nxt)] = nxt
+        except BaseException:
+            for fut in pending:
+                fut.cancel()
+            raise
+
+
+# ---- dask.distributed --------------------------------------------------------------------------
+
+def _dask(campaign, todo, scheduler, on_record):
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise SpecError("--scheduler needs dask.distributed, which is not installed: pip "
+                        "install 'attopt[cluster]' (or run without --scheduler on the local "
+                        "cores)", field="--scheduler") from None
+    try:
+        client = Client(scheduler, timeout="20s")
+    except (OSError, TimeoutError, ValueError) as err:
+        raise SpecError(f"cannot connect to the Dask scheduler at {scheduler!r}: "
+                        f"{' '.join(str(err).split())}", field="--scheduler") from None
+    try:
+        threads = max(1, sum(client.nthreads().values()))
+        camp = client.scatter(campaign, broadcast=True)
+        queue = iter(todo)
+        window = 4 * threads
+        futures = {}
+        for i in queue:
+            futures[client.submit(run_one, camp, i, pure=False,
+                                  key=f"attopt-run-{i}-{os.getpid()}-{time.time_ns()}")] = i
+            if len(futures) >= window:
+                break
+        ac = as_completed(list(futures))
+        for fut in ac:
+            i = futures.pop(fut)
+            try:
+                rec = fut.result()
+            except Exception as err:  # noqa: BLE001 - e.g. KilledWorker: record, go on
+                rec = RunRecord(i, RunStatus.FAILED, _one_line(err), type(err).__name__, None,
+                                {}, {}, None, campaign.seed, (i,), None, float("nan"))
+            on_record(rec)
+            fut.release()
+            nxt = next(queue, None)
+            if nxt is not None:
+                f2 = client.submit(run_one, camp, nxt, pure=False,
+                                   key=f"attopt-run-{nxt}-{os.getpid()}-{time.time_ns()}")
+                futures[f2] = nxt
+                ac.add(f2)
+    finally:
+        client.close()
+
+
+# ---- the campaign ---------------------------------------------------------------------------
+
+def _progress(total, initial, failures, enabled):
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        return None
+    disable = not enabled or not sys.stderr.isatty()
+    bar = tqdm(total=total, initial=initial, unit="run", desc="campaign", disable=disable,
+               dynamic_ncols=True)
+    bar.set_postfix(failed=failures, refresh=False)
+    return bar
+
+
+def execute(campaign, out_dir, *, runs: int | None = None, workers: int | None = None,
+            scheduler: str | None = None, progress: bool = True, force: bool = False):
+    """Run ``runs`` runs of ``campaign`` (default: the campaign's ``runs``) into ``out_dir``
+    and write the table, ``summary.json`` and plots; returns the
+    :class:`attopt.campaign.results.CampaignResult`.
+
+    ``workers``: local processes (default: the cores available); ``scheduler``: address of a
+    Dask scheduler (then ``workers`` is ignored). Runs already in ``out_dir`` (same campaign,
+    checked by fingerprint) are skipped; ``force`` discards a folder of another campaign.
+    """
+    from attopt.campaign.results import CampaignResult
+    from attopt.campaign.store import RunStore
+    n = campaign.runs if runs is None else runs
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise SpecError(f"the number of runs must be a whole number >= 1, got {n!r}",
+                        field="--runs")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise SpecError(f"must be a whole number >= 1, got {workers!r}", field="--workers")
+    store = RunStore.open(out_dir, campaign, force=force)
+    done = store.done(n)
+    todo = [i for i in range(n) if i not in done]
+    failed0 = store.count_failed(done)
+    bar = _progress(n, len(done), failed0, progress)
+    failures = [failed0]
+
+    def on_record(rec):
+        store.write(rec)
+        if not rec.ok:
+            failures[0] += 1
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(failed=failures[0], refresh=False)
+
+    try:
+        if todo:
+            prepared = prepare(campaign)
+            if scheduler is not None:
+                _dask(prepared, todo, scheduler, on_record)
+            else:
+                _local(prepared, todo, workers or default_workers(), on_record)
+    finally:
+        if bar is not None:
+            bar.close()
+    return CampaignResult.collect(campaign, store, n)
+
+
+def reproduce(campaign, index: int, out_dir):
+    """Re-create run ``index`` alone into ``out_dir`` (atomically): ``input.yaml`` (the drawn
+    file, which the nominal kind's own command runs as is), ``result.json`` and
+    ``history.npz``; returns its :class:`RunRecord`, bit-identical to the campaign's."""
+    import yaml
+
+    from attopt.campaign.store import RunStore
+    from attopt.io import atomic_output_dir
+    draw = campaign.draw(index)
+    rec = run_one(prepare(campaign), index)
+    with atomic_output_dir(out_dir) as tmp:
+        header = (f"# run {index} of campaign '{campaign.name}' ({campaign.source}), seed "
+                  f"{campaign.seed}, spawn_key ({index},)\n")
+        (Path(tmp) / "input.yaml").write_text(
+            header + yaml.safe_dump(draw.document, sort_keys=False), encoding="utf-8")
+        store = RunStore(Path(tmp))
+        store.runs_dir = Path(tmp)
+        store.write(rec)
+        (Path(tmp) / f"run_{index:06d}.json").replace(Path(tmp) / "result.json")
+        h = Path(tmp) / f"run_{index:06d}.npz"
+        if h.exists():
+            h.replace(Path(tmp) / "history.npz")
+    return rec
