@@ -185,7 +185,7 @@ def test_outputs_written_and_summary(short_run, tmp_path):
     h = np.load(out / "history.npz")
     assert h["err_B_rad"].shape == (len(short_run.t_s), 3)
     csv = (out / "history.csv").read_text().splitlines()
-    assert csv[0].startswith("t_s,err_x_rad") and len(csv) == len(short_run.t_s) + 1
+    assert csv[0].startswith("t_s,err_B_x_rad") and len(csv) == len(short_run.t_s) + 1
     with pytest.raises(SpecError, match="not empty"):
         write_outputs(short_run, out, plots=False)
     write_outputs(short_run, out, plots=False, force=True)

@@ -1,14 +1,22 @@
 """The ``attopt`` command line.
 
-Each sub-command lives in its own module exposing ``register(subparsers)``, which adds an
-``argparse`` sub-parser whose ``func(args) -> int`` runs the command and returns the exit code.
-Expected failures (:class:`attopt.errors.AttoptError`) end with a one-paragraph message on stderr
-and a non-zero exit code, never a traceback.
+Each sub-command lives in its own module, listed in :data:`COMMAND_MODULES`, exposing
+``register(subparsers)``, which adds an ``argparse`` sub-parser whose ``func(args) -> int`` runs
+the command and returns the exit code. Every sub-parser gets ``-v/--verbose`` and
+``-q/--quiet`` automatically; the shared ``--out``/``--force`` options, the output-folder check
+and the logging set-up are in :mod:`attopt.cli.common`.
+
+Exit codes: 0 success; 1 a valid input that could not be solved (solver or verification
+failure, non-finite computation; the evidence is written); 2 invalid input (a message naming
+the file and field, or the option; nothing written). Expected failures
+(:class:`attopt.errors.AttoptError`) end with a one-paragraph message on stderr, never a
+traceback.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 
 from attopt.errors import AttoptError, NonFiniteError, SolverFailed, VerificationFailed
@@ -19,22 +27,29 @@ EXIT_OK = 0
 EXIT_SOLVER = 1      # solver failed, solution did not verify, or a computation went non-finite
 EXIT_INPUT = 2       # invalid input (problem file, arguments)
 
+_log = logging.getLogger("attopt.cli")
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``attopt`` argument parser with every sub-command of ``COMMAND_MODULES``."""
-    parser = argparse.ArgumentParser(prog="attopt", description=__doc__.splitlines()[0])
     from attopt import __version__
+    from attopt.cli.common import SubcommandAdder, verbosity_parent
+    parser = argparse.ArgumentParser(prog="attopt", description=__doc__.splitlines()[0],
+                                     parents=[verbosity_parent()])
     parser.add_argument("--version", action="version", version=f"attopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
+    adder = SubcommandAdder(sub)
     for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+        importlib.import_module(name).register(adder)
     return parser
 
 
 def main(argv=None) -> int:
     """Entry point of the ``attopt`` command; returns the exit code (0, 1 or 2)."""
+    from attopt.cli.common import configure_logging
     parser = build_parser()
     args = parser.parse_args(argv)
+    configure_logging(getattr(args, "verbose", 0) or 0, bool(getattr(args, "quiet", False)))
     try:
         return int(args.func(args))
     except (SolverFailed, VerificationFailed, NonFiniteError) as err:
@@ -44,8 +59,12 @@ def main(argv=None) -> int:
         print(f"attopt {args.command}: error: {err}", file=sys.stderr)
         return EXIT_INPUT
     except OSError as err:
-        print(f"attopt {args.command}: error: {err}", file=sys.stderr)
+        where = f" ({err.filename})" if getattr(err, "filename", None) else ""
+        print(f"attopt {args.command}: error: {err.strerror or err}{where}", file=sys.stderr)
         return EXIT_INPUT
+    except KeyboardInterrupt:
+        print(f"attopt {args.command}: interrupted; nothing written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

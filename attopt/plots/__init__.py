@@ -1,1 +1,1 @@
-"""Plots (matplotlib, Agg backend): one module per kind of result."""
+"""Plots of slew solutions (:mod:`.slew`), estimation runs (:mod:`.estimation`) and the shared all-sky view and animation (:mod:`.sky`)."""

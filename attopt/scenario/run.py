@@ -72,6 +72,12 @@ class EstimationRun:
     gyro_valid: np.ndarray
     analytic: dict = field(default_factory=dict)
 
+    def save(self, out_dir, *, plots: bool = True, force: bool = False) -> dict:
+        """Write the run into ``out_dir`` all or nothing; returns the summary dict
+        (:func:`attopt.scenario.output.write_outputs`)."""
+        from attopt.scenario.output import write_outputs
+        return write_outputs(self, out_dir, plots=plots, force=force)
+
 
 def truth_attitude(sc: Scenario, t_s):
     """True ``q_BN`` at times ``t_s`` (s), shape (n, 4)."""
