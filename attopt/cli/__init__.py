@@ -21,7 +21,7 @@ import sys
 
 from attopt.errors import AttoptError, NonFiniteError, SolverFailed, VerificationFailed
 
-COMMAND_MODULES = ("attopt.cli.solve", "attopt.cli.check", "attopt.cli.estimate")
+COMMAND_MODULES = ("attopt.cli.solve", "attopt.cli.check", "attopt.cli.estimate", "attopt.cli.campaign")
 
 EXIT_OK = 0
 EXIT_SOLVER = 1      # solver failed, solution did not verify, or a computation went non-finite
