@@ -172,7 +172,10 @@ def eigenaxis_guess(problem, plant, N: int, T: float | None = None) -> Guess:
 
 def perturbed_guesses(problem, plant, N: int, count: int, T: float | None = None,
                       amplitude: float = 0.5, seed: int = 0) -> list:
-    """Eigenaxis guess plus ``count - 1`` structured perturbations (see module docstring)."""
+    """Eigenaxis guess plus ``count - 1`` structured perturbations (see module docstring) on
+    ``N`` intervals over ``T`` (s; default the eigenaxis time): each adds a rate
+    ``amplitude * peak * sin(pi t / T)`` normal to the eigenaxis, ``amplitude`` being a
+    fraction (dimensionless) of the eigenaxis profile's peak rate (rad/s)."""
     base = eigenaxis_guess(problem, plant, N, T)
     guesses = [base]
     if count <= 1:
