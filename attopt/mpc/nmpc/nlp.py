@@ -1,0 +1,103 @@
+"""The NMPC's open-loop OCP as one NLP for the fully converged solvers (IPOPT, ``sqpmethod``).
+
+Same formulation as the RTI (:mod:`attopt.mpc.nmpc.formulation`): decision variables
+``w = [x_1..x_N, u_0..u_{N-1}, s_1..s_N]`` (``x_0`` is the parameter ``x0``), objective ``J``,
+dynamics ``x_{k+1} = F(x_k, u_k, p_k)``, stage, node and soft constraints, input box and
+``s >= 0``. Parameters ``[x0, P]`` with ``P`` the (n_p, N+1) node parameters (column-major).
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from attopt.mpc.nmpc.spec import NMPCSolver
+
+__all__ = ["OCPNLP"]
+
+
+class OCPNLP:
+    """The NLP and its solver (``ipopt`` or ``sqpmethod`` with the exact Hessian)."""
+
+    def __init__(self, form, spec):
+        f = form
+        N, nx, nu, ns, npar = f.N, f.n_x, f.n_u, f.n_s, f.n_p
+        X = ca.SX.sym("X", nx, N)
+        U = ca.SX.sym("U", nu, N)
+        S = ca.SX.sym("S", ns, N)
+        x0 = ca.SX.sym("x0", nx)
+        P = ca.SX.sym("P", npar, N + 1)
+        Xa = ca.horzcat(x0, X)
+        J = 0
+        g, lbg, ubg = [], [], []
+        for k in range(N):
+            xk, uk, pk = Xa[:, k], U[:, k], P[:, k]
+            r_s, _, r_u = f.residual(xk, uk, pk)
+            if k >= 1:
+                J += ca.sumsqr(r_s)
+            J += ca.sumsqr(r_u)
+            g.append(f.F(xk, uk, pk) - Xa[:, k + 1])
+            lbg.append(np.zeros(nx)), ubg.append(np.zeros(nx))
+            if f.n_h:
+                g.append(f.stage_constraints(xk, uk, pk)), lbg.append(f.h_lo), ubg.append(f.h_up)
+        for k in range(1, N + 1):
+            xk, pk = Xa[:, k], P[:, k]
+            if f.n_c:
+                g.append(f.node_constraints(xk, pk)), lbg.append(f.c_lo), ubg.append(f.c_up)
+            if ns:
+                g.append(f.soft_constraints(xk, pk) - S[:, k - 1])
+                lbg.append(np.full(ns, -np.inf)), ubg.append(f.cs_up)
+        _, r_e, _ = f.residual(Xa[:, N], ca.DM.zeros(nu), P[:, N])
+        J += ca.sumsqr(r_e) + f.rho * ca.sum1(ca.vec(S)) + f.eps * ca.sumsqr(S)
+        w = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(S))
+        self.n_w = w.numel()
+        nlp = {"x": w, "p": ca.vertcat(x0, ca.vec(P)), "f": J, "g": ca.vertcat(*g)}
+        self.lbg = np.concatenate([np.ravel(a) for a in lbg])
+        self.ubg = np.concatenate([np.ravel(a) for a in ubg])
+        self.lbw = np.concatenate([np.full(nx * N, -np.inf), np.tile(f.u_lo, N), np.zeros(ns * N)])
+        self.ubw = np.concatenate([np.full(nx * N, np.inf), np.tile(f.u_up, N),
+                                   np.full(ns * N, np.inf)])
+        self.form = f
+        if spec.solver is NMPCSolver.IPOPT:
+            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                    "ipopt.tol": spec.tolerance, "ipopt.max_iter": spec.max_iterations,
+                    "ipopt.linear_solver": "mumps", "error_on_fail": False}
+            self.solver = ca.nlpsol("nmpc_ipopt", "ipopt", nlp, opts)
+        else:
+            opts = {"qpsol": "qrqp", "print_time": False, "print_header": False,
+                    "print_iteration": False, "print_status": False,
+                    "qpsol_options": {"print_iter": False, "print_header": False,
+                                      "print_info": False, "error_on_fail": False},
+                    "max_iter": spec.max_iterations, "tol_pr": spec.tolerance,
+                    "tol_du": spec.tolerance, "error_on_fail": False,
+                    "convexify_strategy": "regularize", "hessian_approximation": "exact"}
+            self.solver = ca.nlpsol("nmpc_sqp", "sqpmethod", nlp, opts)
+        self.kind = spec.solver
+
+    def solve(self, x0, P, X_guess, U_guess, S_guess=None):
+        """Solve for ``x0`` (n_x) and node parameters ``P`` (N+1, n_p) from a guess ``X_guess``
+        (N+1, n_x; row 0 ignored), ``U_guess`` (N, n_u). Returns ``(X (N+1, n_x), U (N, n_u),
+        S (N, n_s), success, status, iterations, kkt)``."""
+        f = self.form
+        N, nx, nu, ns = f.N, f.n_x, f.n_u, f.n_s
+        S_guess = np.zeros((N, ns)) if S_guess is None else S_guess
+        w0 = np.concatenate([np.asarray(X_guess)[1:].ravel(), np.asarray(U_guess).ravel(),
+                             np.asarray(S_guess).ravel()])
+        args = dict(x0=w0, p=np.concatenate([x0, np.asarray(P).ravel()]), lbx=self.lbw,
+                    ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
+        try:
+            sol = self.solver(**args)
+        except RuntimeError as err:
+            return None, None, None, False, str(err), 0, np.inf
+        st = self.solver.stats()
+        w = np.asarray(sol["x"]).ravel()
+        X = np.vstack([x0, w[:nx * N].reshape(N, nx)])
+        U = w[nx * N:nx * N + nu * N].reshape(N, nu)
+        S = w[nx * N + nu * N:].reshape(N, ns)
+        it = st.get("iterations", {})
+        kkt = np.inf
+        if it:
+            pr = it.get("inf_pr", [np.inf])[-1]
+            du = it.get("inf_du", [np.inf])[-1]
+            kkt = float(max(pr, du))
+        ok = bool(st.get("success", False))
+        return X, U, S, ok, str(st.get("return_status", "")), int(st.get("iter_count", 0)), kkt

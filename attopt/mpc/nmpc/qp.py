@@ -1,0 +1,263 @@
+"""QP engines of the RTI and Gauss-Newton SQP: who solves the QP of :mod:`attopt.mpc.nmpc.rti`.
+
+An engine has ``prepare(Xbar, Ubar, P) -> data`` (no measured state needed) and
+``feedback(data, dx0) -> QPStep`` (the QP once ``dx0 = x0 - xbar_0`` is known).
+
+* :class:`DenseEngine` -- the condensed QP (:class:`~attopt.mpc.nmpc.rti.Condenser`) solved by
+  DAQP's direct API (``daqp.solve``) or through ``qpsolvers.solve_problem(..., 'daqp')``.
+* :class:`SparseEngine` -- the uncondensed multiple-shooting QP in HPIPM's OCP ordering
+  (variables ``[dx_0, du_0, s_1, dx_1, du_1, s_2, ..., dx_N]``, constraints ``[gap_0,
+  lincon_0, gap_1, ...]``, the soft rows of node k+1 written in stage k through the linearised
+  dynamics) solved by a CasADi ``conic`` (plugin ``hpipm`` or ``osqp``). Same QP, same
+  solution up to the solver tolerance.
+
+:func:`register_backend` adds another engine (e.g. the generated C code, ``"c"``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from attopt.errors import NonFiniteError, SpecError
+from attopt.mpc.nmpc.rti import Condenser
+from attopt.mpc.nmpc.spec import QPBackend
+
+__all__ = ["QPStep", "DenseEngine", "SparseEngine", "make_engine", "register_backend",
+           "BACKENDS"]
+
+BACKENDS: dict = {}
+"""name -> factory ``(formulation, spec) -> engine`` for engines beyond :class:`QPBackend`."""
+
+
+def register_backend(name: str, factory) -> None:
+    """Register an engine factory under ``name`` (selected by ``NMPC(..., backend=name)``)."""
+    BACKENDS[str(name)] = factory
+
+
+@dataclass
+class QPStep:
+    """QP outcome: ``dX`` (N+1, n_x), ``dU`` (N, n_u), slacks ``s`` (N, n_s), success flag,
+    solver ``detail``, ``kkt`` residual (:mod:`attopt.mpc.nmpc.rti`) and QP ``iterations``."""
+
+    dX: np.ndarray
+    dU: np.ndarray
+    s: np.ndarray
+    ok: bool
+    detail: str
+    kkt: float
+    iterations: int = 0
+
+
+class DenseEngine:
+    """Condensed QP + dense active-set solver (``backend``: DAQP or QPSOLVERS)."""
+
+    def __init__(self, form, spec, backend: QPBackend = QPBackend.DAQP):
+        self.form = form
+        self.condenser = Condenser(form, spec.compiled)
+        self.backend = backend
+        self.iter_limit = int(spec.qp_max_iterations)
+        if backend is QPBackend.DAQP:
+            import daqp
+            self._daqp = daqp.solve
+        elif backend is QPBackend.QPSOLVERS:
+            import qpsolvers
+            self._qps = qpsolvers
+        else:
+            raise SpecError(f"DenseEngine takes DAQP or QPSOLVERS, not {backend}",
+                            field="qp_backend")
+        m = int(self.condenser.keep.sum())
+        self._sense = np.zeros(self.condenser.n_v + m, dtype=np.int32)
+
+    def prepare(self, Xbar, Ubar, P):
+        data = self.condenser.condense(Xbar, Ubar, P)
+        if not (np.all(np.isfinite(data.H)) and np.all(np.isfinite(data.G))
+                and np.all(np.isfinite(data.L)) and np.all(np.isfinite(data.g0))):
+            raise NonFiniteError("the model produced non-finite values in the preparation")
+        return data
+
+    def _solve(self, data, g, lbA, ubA):
+        if self.backend is QPBackend.DAQP:
+            bu = np.concatenate([data.ubv, ubA])
+            bl = np.concatenate([data.lbv, lbA])
+            v, _, flag, info = self._daqp(data.H, g, data.L, bu, bl, self._sense,
+                                          iter_limit=self.iter_limit)
+            return v, flag >= 1, f"daqp exitflag {flag}", int(info.get("iterations", 0))
+        qps = self._qps
+        fin_u, fin_l = np.isfinite(ubA), np.isfinite(lbA)
+        Gm = np.concatenate([data.L[fin_u], -data.L[fin_l]])
+        hv = np.concatenate([ubA[fin_u], -lbA[fin_l]])
+        prob = qps.Problem(data.H, g, Gm if hv.size else None, hv if hv.size else None,
+                           lb=data.lbv, ub=data.ubv)
+        sol = qps.solve_problem(prob, solver="daqp", iter_limit=self.iter_limit)
+        ok = bool(sol.found) and sol.x is not None
+        return (sol.x if ok else np.zeros(data.H.shape[0])), ok, \
+            f"qpsolvers/daqp found={sol.found}", int((sol.extras or {}).get("iterations", 0) or 0)
+
+    def feedback(self, data, dx0) -> QPStep:
+        f = self.form
+        N, nu, ns = f.N, f.n_u, f.n_s
+        g = data.g0 + data.Gx @ dx0
+        Edx = data.E @ dx0
+        v, ok, detail, it = self._solve(data, g, data.lb0 - Edx, data.ub0 - Edx)
+        v = np.asarray(v, float)
+        if ok and not np.all(np.isfinite(v)):
+            ok, detail = False, detail + " (non-finite solution)"
+        dU = v[:N * nu]
+        zeta = np.concatenate([dx0, dU, [1.0]])
+        dX = data.G @ zeta
+        kkt = max(float(np.max(np.abs(data.H @ v), initial=0.0)), data.d_max,
+                  float(np.max(np.abs(dx0), initial=0.0)), data.viol)
+        return QPStep(dX, dU.reshape(N, nu), v[N * nu:].reshape(N, ns), ok, detail, kkt, it)
+
+
+class SparseEngine:
+    """Uncondensed QP (module docstring) through a CasADi ``conic`` (HPIPM or OSQP)."""
+
+    def __init__(self, form, spec, backend: QPBackend = QPBackend.HPIPM):
+        self.form = form
+        self.backend = backend
+        f = form
+        N, nx, nu, ns, npar = f.N, f.n_x, f.n_u, f.n_s, f.n_p
+        X, U, P = ca.SX.sym("Xbar", nx, N + 1), ca.SX.sym("Ubar", nu, N), ca.SX.sym("P", npar, N + 1)
+        keep_h = np.isfinite(f.h_lo) | np.isfinite(f.h_up)
+        keep_c = np.isfinite(f.c_lo) | np.isfinite(f.c_up)
+        ih, ic = np.flatnonzero(keep_h).tolist(), np.flatnonzero(keep_c).tolist()
+        Hb, gb, lbx, ubx, ng = [], [], [], [], []
+        nw_k = nx + nu + ns
+        n_w = N * nw_k + nx
+        st = [f.stage(X[:, k], U[:, k], P[:, k], X[:, k + 1]) for k in range(N)]
+        nd = [None] + [f.node(X[:, k], P[:, k]) for k in range(1, N + 1)]
+        Aall = []
+        for k in range(N):
+            A, B, d, r, Rx, ru, Ru, h, Hx, Hu = st[k]
+            Hxx = 2 * Rx.T @ Rx if k >= 1 else ca.SX.zeros(nx, nx)
+            gx = 2 * Rx.T @ r if k >= 1 else ca.SX.zeros(nx)
+            Hb.append(ca.diagcat(Hxx, 2 * Ru.T @ Ru, 2 * f.eps * ca.SX.eye(ns)))
+            gb += [gx, 2 * Ru.T @ ru, ca.DM.ones(ns) * f.rho]
+            lbx += [ca.DM.zeros(nx) - np.inf, f.u_lo - U[:, k], ca.DM.zeros(ns)]
+            ubx += [ca.DM.zeros(nx) + np.inf, f.u_up - U[:, k], ca.DM.ones(ns) * np.inf]
+            # gap_k over [w_k, dx_{k+1}]
+            blk = []
+            gap = ca.horzcat(A, B, ca.SX.zeros(nx, ns), -ca.SX.eye(nx))
+            blk.append((gap, -d, -d))
+            lin, llo, lup = [], [], []
+            if ih:
+                lin.append(ca.horzcat(Hx[ih, :], Hu[ih, :], ca.SX.zeros(len(ih), ns)))
+                llo.append(f.h_lo[ih] - h[ih]), lup.append(f.h_up[ih] - h[ih])
+            if k >= 1 and ic:
+                _, _, c, Cx, _, _ = nd[k]
+                lin.append(ca.horzcat(Cx[ic, :], ca.SX.zeros(len(ic), nu + ns)))
+                llo.append(f.c_lo[ic] - c[ic]), lup.append(f.c_up[ic] - c[ic])
+            if ns:
+                _, _, _, _, cs, CSx = nd[k + 1]
+                lin.append(ca.horzcat(CSx @ A, CSx @ B, -ca.SX.eye(ns)))
+                llo.append(ca.DM.zeros(ns) - np.inf), lup.append(f.cs_up - cs - CSx @ d)
+            nlin = sum(int(m.size1()) for m in lin)
+            ng.append(nlin)
+            Aall.append((k, gap, lin, llo, lup))
+        re, Rex, c, Cx, _, _ = nd[N]
+        Hb.append(2 * Rex.T @ Rex)
+        gb.append(2 * Rex.T @ re)
+        lbx.append(ca.DM.zeros(nx) - np.inf)
+        ubx.append(ca.DM.zeros(nx) + np.inf)
+        ng.append(len(ic))
+        # assemble A row by row block
+        rowsA, lbA, ubA = [], [], []
+        for k, gap, lin, llo, lup in Aall:
+            o = k * nw_k
+            row = ca.horzcat(ca.SX.zeros(nx, o), gap, ca.SX.zeros(nx, n_w - o - nw_k - nx))
+            rowsA.append(row)
+            lbA.append(-st[k][2]), ubA.append(-st[k][2])
+            for m, lo_, up_ in zip(lin, llo, lup):
+                rowsA.append(ca.horzcat(ca.SX.zeros(m.size1(), o), m,
+                                        ca.SX.zeros(m.size1(), n_w - o - nw_k)))
+                lbA.append(lo_), ubA.append(up_)
+        if ic:
+            rowsA.append(ca.horzcat(ca.SX.zeros(len(ic), N * nw_k), Cx[ic, :]))
+            lbA.append(f.c_lo[ic] - c[ic]), ubA.append(f.c_up[ic] - c[ic])
+        Hs = ca.diagcat(*Hb)
+        Asx = ca.vertcat(*rowsA)
+        self._qpdata = ca.Function(
+            "sparse_qp", [X, U, P],
+            [Hs, ca.vertcat(*gb), Asx, ca.vertcat(*lbA), ca.vertcat(*ubA), ca.vertcat(*lbx),
+             ca.vertcat(*ubx)], ["Xbar", "Ubar", "P"], ["H", "g", "A", "lba", "uba", "lbx", "ubx"])
+        self.n_w, self.nw_k = n_w, nw_k
+        if backend is QPBackend.HPIPM:
+            opts = {"N": N, "nx": [nx] * (N + 1), "nu": [nu + ns] * N, "ng": ng,
+                    "print_problem": False, "error_on_fail": False,
+                    "hpipm": {"iter_max": int(spec.qp_max_iterations), "res_g_max": 1e-10,
+                              "res_b_max": 1e-10, "res_d_max": 1e-10, "res_m_max": 1e-10,
+                              "warm_start": 0, "mode": "robust"}}
+            plugin = "hpipm"
+        elif backend is QPBackend.OSQP:
+            opts = {"error_on_fail": False, "warm_start_primal": True,
+                    "osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9,
+                             "max_iter": int(spec.qp_max_iterations) * 20, "polish": True}}
+            plugin = "osqp"
+        else:
+            raise SpecError(f"SparseEngine takes HPIPM or OSQP, not {backend}", field="qp_backend")
+        self.solver = ca.conic("nmpc_qp", plugin, {"h": Hs.sparsity(), "a": Asx.sparsity()}, opts)
+        self._w0 = None
+
+    def prepare(self, Xbar, Ubar, P):
+        out = self._qpdata(Xbar.T, Ubar.T, P.T)
+        if not all(np.all(np.isfinite(np.asarray(o.nonzeros()))) for o in out[:3]):
+            raise NonFiniteError("the model produced non-finite values in the preparation")
+        lbx = np.asarray(out[5]).ravel()
+        ubx = np.asarray(out[6]).ravel()
+        return out[:5] + (lbx, ubx)
+
+    def feedback(self, data, dx0) -> QPStep:
+        f = self.form
+        N, nx, nu, ns = f.N, f.n_x, f.n_u, f.n_s
+        H, g, A, lba, uba, lbx, ubx = data
+        lbx, ubx = lbx.copy(), ubx.copy()
+        lbx[:nx] = ubx[:nx] = dx0
+        args = dict(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+        if self._w0 is not None:
+            args["x0"] = self._w0
+        try:
+            sol = self.solver(**args)
+            st = self.solver.stats()
+            ok, detail = bool(st.get("success", False)), f"{self.backend.value}: " \
+                f"{st.get('return_status', st.get('unified_return_status', ''))}"
+        except RuntimeError as err:
+            w = np.zeros(self.n_w)
+            return QPStep(np.zeros((N + 1, nx)), np.zeros((N, nu)), np.zeros((N, ns)), False,
+                          f"{self.backend.value}: {err}", np.inf)
+        w = np.asarray(sol["x"]).ravel()
+        if not np.all(np.isfinite(w)):
+            ok, detail = False, detail + " (non-finite solution)"
+            w = np.zeros(self.n_w)
+        body = w[:N * self.nw_k].reshape(N, self.nw_k)
+        dX = np.vstack([body[:, :nx], w[N * self.nw_k:][None]])
+        dU = body[:, nx:nx + nu]
+        s = body[:, nx + nu:]
+        Hw = np.asarray(H @ ca.DM(w)).ravel()
+        Hw[:nx] = 0.0
+        d = np.asarray(lba).ravel()
+        kkt = max(float(np.max(np.abs(Hw), initial=0.0)), float(np.max(np.abs(dx0), initial=0.0)))
+        del d
+        return QPStep(dX, dU, s, ok, detail, kkt, int(st.get("iter_count", 0) or 0))
+
+
+def make_engine(form, spec, backend=None):
+    """The engine for ``backend``: None -> ``spec.qp_backend``; a :class:`QPBackend`; a name
+    registered with :func:`register_backend`; or an object with ``prepare``/``feedback``."""
+    if backend is None:
+        backend = spec.qp_backend
+    if hasattr(backend, "prepare") and hasattr(backend, "feedback"):
+        return backend
+    if isinstance(backend, str) and backend in BACKENDS:
+        return BACKENDS[backend](form, spec)
+    try:
+        backend = QPBackend(backend)
+    except ValueError:
+        raise SpecError(f"unknown QP backend {backend!r}: one of "
+                        f"{[b.value for b in QPBackend] + sorted(BACKENDS)}",
+                        field="backend") from None
+    if backend in (QPBackend.DAQP, QPBackend.QPSOLVERS):
+        return DenseEngine(form, spec, backend)
+    return SparseEngine(form, spec, backend)

@@ -1,0 +1,249 @@
+r"""Real-time iteration (RTI): one Gauss-Newton SQP iteration per control step.
+
+This docstring is the exact specification of the RTI (a C implementation reproduces it).
+Notation of :mod:`attopt.mpc.nmpc.formulation`: ``F``, residuals ``r_s, r_e, r_u``, stage
+constraints ``h``, node constraints ``c``, soft constraints ``cs``, sizes ``n_x, n_u, n_r, n_h,
+n_c, n_s``, horizon ``N``. Arrays are row-major numpy; ``k`` indexes nodes/intervals.
+
+**Linearisation point.** ``z = (xbar_0..xbar_N, ubar_0..ubar_{N-1})`` and the parameters
+``p_k = [t0 + k dt, x_ref(t0 + k dt), u_ref(t0 + k dt)]``, k = 0..N, sampled from the reference
+by the controller at the node times of the step that will use them.
+
+**Preparation** (does not need the measured state):
+
+1. For k = 0..N-1 evaluate ``stage(xbar_k, ubar_k, p_k, xbar_{k+1})`` giving ``A_k = dF/dx``,
+   ``B_k = dF/du``, the defect ``d_k = F(xbar_k, ubar_k, p_k) - xbar_{k+1}``, ``r_k = r_s``,
+   ``Rx_k``, ``ru_k = r_u``, ``Ru_k``, ``h_k``, ``Hx_k``, ``Hu_k``; for k = 1..N
+   ``node(xbar_k, p_k)`` giving ``re_k = r_e``, ``Rex_k``, ``c_k``, ``Cx_k``, ``cs_k``,
+   ``CSx_k``. (One SX function, ``functions['prepare']``, returns all of them.)
+2. Condensing. With ``n_col = n_x + N n_u + 1`` define ``G_k`` (n_x x n_col) by ``G_0 = [I, 0,
+   0]`` and ``G_{k+1} = A_k G_k + [0, E_k(B_k), d_k]`` where ``E_k(B_k)`` puts ``B_k`` in the
+   columns ``n_x + k n_u .. n_x + (k+1) n_u``. Then, for ``zeta = [dx0; dU; 1]``
+   (``dx0 = x0 - xbar_0``, ``dU = [du_0..du_{N-1}]``) the linearised shooting states are
+   ``dx_k = G_k zeta`` (``x_k = xbar_k + dx_k``).
+3. Cost rows ``M_k = R_k G_k + [0, 0, rr_k]`` for k = 1..N with ``(R_k, rr_k) = (Rx_k, r_k)``
+   for k < N and ``(Rex_N, re_N)`` at N; stack them as ``M`` (N n_r x n_col) and ``Q = M^T M``.
+   With ``iU`` the dU columns, ``iX`` the dx0 columns and ``c`` the last column:
+   ``H_U = 2 Q[iU, iU] + 2 blkdiag(Ru_k^T Ru_k)``, ``g_U = 2 Q[iU, c] + 2 [Ru_k^T ru_k]_k``,
+   ``G_U = 2 Q[iU, iX]`` (gradient sensitivity to dx0).
+4. QP variables ``v = [dU (N n_u); s (N n_s, node-major: s_{k,j} at (k-1) n_s + j)]``,
+   ``H = blkdiag(H_U, 2 eps I)``, ``g0 = [g_U; rho 1]``, ``G_x = [G_U; 0]`` (rho, eps:
+   ``spec.soft_penalty``, ``spec.soft_quadratic``).
+5. Simple bounds ``u_lo - ubar_k <= du_k <= u_up - ubar_k`` and ``0 <= s``.
+   General rows ``L = [L_h; L_c; L_s]``, each a row block ``K`` over ``n_col`` plus slack columns:
+   ``L_h,k = Hx_k G_k + [0, E_k(Hu_k), h_k]`` (k = 0..N-1), bounds ``[h_lo, h_up]``;
+   ``L_c,k = Cx_k G_k + [0, 0, c_k]`` (k = 1..N), bounds ``[c_lo, c_up]``;
+   ``L_s,k = CSx_k G_k + [0, 0, cs_k]`` with ``-1`` on the slack columns of node k, bounds
+   ``[-inf, cs_up]``. Write ``L = [L_X | L_U | l | L_S]``; the QP rows are ``[L_U, L_S] v`` with
+   ``lb0 = lo - l``, ``ub0 = up - l`` and the sensitivity ``E = L_X`` (rows with both bounds
+   infinite are dropped).
+
+**Feedback** (after the state ``x0`` is known): align the quaternion sign,
+``x0[q] <- -x0[q]`` if ``x0[q] . xbar_0[q] < 0`` (the model is invariant under ``q -> -q``);
+``dx0 = x0 - xbar_0``; solve
+
+    min_v 1/2 v^T H v + (g0 + G_x dx0)^T v
+    s.t.  lbU <= dU <= ubU,  0 <= s,  lb0 - E dx0 <= [L_U, L_S] v <= ub0 - E dx0.
+
+Apply ``u = clip(ubar_0 + du_0, u_lo, u_up)``. The full step updates the iterate:
+``x_k <- xbar_k + G_k zeta``, ``u_k <- ubar_k + du_k`` (this is ``x_pred``/``u_pred``).
+
+**Shift / warm start** for the next step: ``xbar'_k = x_{k+1}`` (k = 0..N-1), ``xbar'_N =
+x_N``; ``ubar'_k = u_{k+1}`` (k = 0..N-2), ``ubar'_{N-1} = u_{N-1}``; parameters re-sampled at
+``t0 + dt``. First step: ``xbar_k = x0``, ``ubar_k = u_ref(t_k)``.
+
+**KKT residual** reported: ``max(|H v|_inf, max_k |d_k|_inf, |dx0|_inf, hard violation at z)``
+(at the linearisation point, with the QP's multipliers the stationarity residual equals
+``-H v``); it vanishes exactly at a KKT point of the NLP. The Gauss-Newton SQP repeats
+preparation + feedback with the same ``x0`` (no shift) until it is below ``spec.tolerance``.
+
+The sparse backends (HPIPM, OSQP) solve the same QP without condensing,
+:mod:`attopt.mpc.nmpc.qp`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["RTIData", "prepare_function", "Condenser"]
+
+_VECTORS = frozenset({"d", "r", "ru", "h", "re", "c", "cs"})
+
+
+def prepare_function(form) -> ca.Function:
+    """One SX ``Function('prepare', [Xbar (n_x, N+1), Ubar (n_u, N), P (n_p, N+1)], [...])``
+    with the stage and node linearisations of the whole horizon stacked horizontally:
+    ``A (n_x, N n_x), B (n_x, N n_u), d (n_x, N), r (n_r, N), Rx (n_r, N n_x), ru (n_u, N),
+    Ru (n_u, N n_u), h (n_h, N), Hx (n_h, N n_x), Hu (n_h, N n_u)`` for k = 0..N-1 and
+    ``re, Rex, c, Cx, cs, CSx`` for nodes k = 1..N (same shapes pattern)."""
+    N, nx, nu, npar = form.N, form.n_x, form.n_u, form.n_p
+    X, U, P = ca.SX.sym("Xbar", nx, N + 1), ca.SX.sym("Ubar", nu, N), ca.SX.sym("P", npar, N + 1)
+    st = [form.stage(X[:, k], U[:, k], P[:, k], X[:, k + 1]) for k in range(N)]
+    nd = [form.node(X[:, k], P[:, k]) for k in range(1, N + 1)]
+    outs = [ca.horzcat(*[s[i] for s in st]) for i in range(10)]
+    outs += [ca.horzcat(*[s[i] for s in nd]) for i in range(6)]
+    names = ["A", "B", "d", "r", "Rx", "ru", "Ru", "h", "Hx", "Hu",
+             "re", "Rex", "c", "Cx", "cs", "CSx"]
+    return ca.Function("prepare", [X, U, P], outs, ["Xbar", "Ubar", "P"], names)
+
+
+@dataclass
+class RTIData:
+    """The condensed QP of one preparation (see module docstring for every symbol)."""
+
+    H: np.ndarray
+    g0: np.ndarray
+    Gx: np.ndarray
+    L: np.ndarray
+    lb0: np.ndarray
+    ub0: np.ndarray
+    E: np.ndarray
+    lbv: np.ndarray
+    ubv: np.ndarray
+    G: np.ndarray  # (N+1, n_x, n_col)
+    d_max: float
+    viol: float
+
+
+class Condenser:
+    """Numpy condensing of the stacked outputs of :func:`prepare_function` (module docstring,
+    steps 2-5). One packed SX call, one Python loop of N small products for ``G_k``."""
+
+    def __init__(self, form, compile: bool = True):
+        self.form = form
+        f = prepare_function(form)
+        self.prepare = f
+        N = form.N
+        if compile:  # same maths, C-compiled stage/node functions mapped over the horizon
+            from attopt.mpc.nmpc.compiled import compiled
+            st, nd = compiled(form.stage), compiled(form.node)
+            X, U, P = (ca.MX.sym(n, *f.size_in(i)) for i, n in enumerate(f.name_in()))
+            outs = list(st.map(N, "serial")(X[:, :N], U, P[:, :N], X[:, 1:]))
+            outs += list(nd.map(N, "serial")(X[:, 1:], P[:, 1:]))
+            ins = [X, U, P]
+        else:
+            ins = f.sx_in()
+            outs = f.call(ins)
+        from attopt.mpc.nmpc.compiled import FastCall
+        self._packed = FastCall(ca.Function("prepare_packed", ins,
+                                            [ca.vertcat(*[ca.vec(ca.densify(o)) for o in outs])]))
+        N, nx, nu = form.N, form.n_x, form.n_u
+        self._shapes = []
+        off = 0
+        for i in range(f.n_out()):
+            r, c = f.size_out(i)
+            self._shapes.append((off, r, c))
+            off += r * c
+        self.n_col = nx + N * nu + 1
+        self.n_v = N * nu + N * form.n_s
+        # bounds of the general rows and which to keep
+        lo = np.concatenate([np.tile(form.h_lo, N), np.tile(form.c_lo, N),
+                             np.full(N * form.n_s, -np.inf)])
+        up = np.concatenate([np.tile(form.h_up, N), np.tile(form.c_up, N),
+                             np.tile(form.cs_up, N)])
+        self.keep = np.isfinite(lo) | np.isfinite(up)
+        self.lo, self.up = lo[self.keep], up[self.keep]
+        self.iX = slice(0, nx)
+        self.iU = slice(nx, nx + N * nu)
+        ns = form.n_s
+        self._slack_rows = np.zeros((N * ns, N * ns))
+        self._slack_rows[np.arange(N * ns), np.arange(N * ns)] = -1.0
+        self._Hs = 2 * form.eps * np.eye(N * ns)
+        self._gs = np.full(N * ns, form.rho)
+
+    def evaluate(self, Xbar, Ubar, P):
+        """Stacked linearisations as a dict of (N, rows, cols) arrays (names of
+        :func:`prepare_function`)."""
+        flat = self._packed(Xbar.T, Ubar.T, P.T)[0]
+        N = self.form.N
+        names = self.prepare.name_out()
+        out = {}
+        for i, nm in enumerate(names):
+            off, r, c = self._shapes[i]
+            a = flat[off:off + r * c]
+            if nm in _VECTORS:  # vectors: (r, N) column-major -> (N, r)
+                out[nm] = a.reshape(N, r)
+            else:  # matrices: (r, N * m) -> (N, r, m)
+                m = c // N
+                out[nm] = a.reshape(N, m, r).transpose(0, 2, 1)
+        return out
+
+    def condense(self, Xbar, Ubar, P) -> RTIData:
+        """Preparation steps 1-5 of the module docstring at the linearisation point."""
+        f = self.form
+        N, nx, nu, ns = f.N, f.n_x, f.n_u, f.n_s
+        o = self.evaluate(Xbar, Ubar, P)
+        nc = self.n_col
+        G = np.zeros((N + 1, nx, nc))
+        G[0, :, :nx] = np.eye(nx)
+        A, B, d = o["A"], o["B"], o["d"]
+        for k in range(N):
+            Gk1 = A[k] @ G[k]
+            Gk1[:, nx + k * nu:nx + (k + 1) * nu] += B[k]
+            Gk1[:, -1] += d[k]
+            G[k + 1] = Gk1
+        # cost rows at nodes 1..N
+        R = np.concatenate([o["Rx"][1:], o["Rex"][-1:]], axis=0)  # (N, n_r, nx)
+        rr = np.concatenate([o["r"][1:], o["re"][-1:]], axis=0)   # (N, n_r)
+        Mk = R @ G[1:]
+        Mk[:, :, -1] += rr
+        M = Mk.reshape(N * f.n_r, nc)
+        Q = M.T @ M
+        Ru, ru = o["Ru"], o["ru"]
+        HU = 2 * Q[self.iU, self.iU]
+        gU = 2 * Q[self.iU, -1]
+        RtR = np.matmul(np.swapaxes(Ru, 1, 2), Ru)
+        Rtr = np.einsum("kji,kj->ki", Ru, ru)
+        for k in range(N):
+            sl = slice(k * nu, (k + 1) * nu)
+            HU[sl, sl] += 2 * RtR[k]
+        gU += 2 * Rtr.ravel()
+        GU = 2 * Q[self.iU, self.iX]
+        # general rows
+        rows = []
+        if f.n_h:
+            Lh = o["Hx"] @ G[:N]
+            Hu = o["Hu"]
+            for k in range(N):
+                Lh[k, :, nx + k * nu:nx + (k + 1) * nu] += Hu[k]
+            Lh[:, :, -1] += o["h"]
+            rows.append(Lh.reshape(N * f.n_h, nc))
+        if f.n_c:
+            Lc = o["Cx"] @ G[1:]
+            Lc[:, :, -1] += o["c"]
+            rows.append(Lc.reshape(N * f.n_c, nc))
+        n_hc = N * (f.n_h + f.n_c)
+        if ns:
+            Ls = o["CSx"] @ G[1:]
+            Ls[:, :, -1] += o["cs"]
+            rows.append(Ls.reshape(N * ns, nc))
+        Lfull = np.concatenate(rows, axis=0) if rows else np.zeros((0, nc))
+        Lv = np.zeros((Lfull.shape[0], self.n_v))
+        Lv[:, :N * nu] = Lfull[:, self.iU]
+        if ns:
+            Lv[n_hc:, N * nu:] = self._slack_rows
+        k = self.keep
+        lval = Lfull[:, -1]
+        # hard violation at the linearisation point (rows' constant term = value at z)
+        lo_all = np.concatenate([np.tile(f.h_lo, N), np.tile(f.c_lo, N)])
+        up_all = np.concatenate([np.tile(f.h_up, N), np.tile(f.c_up, N)])
+        hv = lval[:n_hc]
+        viol = float(np.max(np.maximum(lo_all - hv, hv - up_all), initial=0.0))
+        ub_u = np.tile(f.u_up, N) - Ubar.ravel()
+        lb_u = np.tile(f.u_lo, N) - Ubar.ravel()
+        viol = max(viol, float(np.max(-ub_u, initial=0.0)), float(np.max(lb_u, initial=0.0)))
+        H = np.zeros((self.n_v, self.n_v))
+        H[:N * nu, :N * nu] = HU
+        if ns:
+            H[N * nu:, N * nu:] = self._Hs
+        g0 = np.concatenate([gU, self._gs])
+        Gx = np.zeros((self.n_v, nx))
+        Gx[:N * nu] = GU
+        return RTIData(
+            H=H, g0=g0, Gx=Gx, L=np.ascontiguousarray(Lv[k]), lb0=self.lo - lval[k],
+            ub0=self.up - lval[k], E=np.ascontiguousarray(Lfull[k][:, self.iX]),
+            lbv=np.concatenate([lb_u, np.zeros(N * ns)]),
+            ubv=np.concatenate([ub_u, np.full(N * ns, np.inf)]), G=G,
+            d_max=float(np.max(np.abs(d), initial=0.0)), viol=viol)
