@@ -21,7 +21,8 @@ import sys
 
 from attopt.errors import AttoptError, NonFiniteError, SolverFailed, VerificationFailed
 
-COMMAND_MODULES = ("attopt.cli.solve", "attopt.cli.check", "attopt.cli.estimate", "attopt.cli.campaign")
+COMMAND_MODULES = ("attopt.cli.solve", "attopt.cli.check", "attopt.cli.estimate", "attopt.cli.campaign",
+                   "attopt.cli.simulate")
 
 EXIT_OK = 0
 EXIT_SOLVER = 1      # solver failed, solution did not verify, or a computation went non-finite
@@ -46,10 +47,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point of the ``attopt`` command; returns the exit code (0, 1 or 2)."""
-    from attopt.cli.common import configure_logging
+    from attopt.cli.common import configure_logging, reset_logging
     parser = build_parser()
     args = parser.parse_args(argv)
     configure_logging(getattr(args, "verbose", 0) or 0, bool(getattr(args, "quiet", False)))
+    try:
+        return _run(args)
+    finally:
+        reset_logging()
+
+
+def _run(args) -> int:
     try:
         return int(args.func(args))
     except (SolverFailed, VerificationFailed, NonFiniteError) as err:

@@ -28,7 +28,7 @@ import numpy as np
 
 from attopt.dynamics.quaternion import quat_conj, quat_mul
 from attopt.errors import NonFiniteError, SpecError
-from attopt.simulation.controllers import Command, attitude_error
+from attopt.simulation.controllers import Command
 from attopt.simulation.hardware import HardwareChain
 from attopt.simulation.truth import TruthSimulator
 
@@ -147,6 +147,15 @@ class SimulationRun:
         return self.u[:, self.plant.u_layout[name]]
 
 
+class _FieldOnly:
+    """The part of an environment snapshot magnetic laws use under perfect navigation."""
+
+    __slots__ = ("B_N",)
+
+    def __init__(self, B_N):
+        self.B_N = B_N
+
+
 def _angle(q_a, q_b):
     dq = quat_mul(quat_conj(q_a), q_b)
     return 2 * np.arctan2(np.linalg.norm(dq[..., :3], axis=-1), np.abs(dq[..., 3]))
@@ -210,13 +219,25 @@ class ClosedLoop:
         times = {c.name: [] for c in self.controllers}
         fallbacks = {c.name: 0 for c in self.controllers}
         pending = sorted(((tf + dd, part, idx) for part, idx, tf, dd in self.failures))
-        rec = {k: [] for k in ("t", "x", "q", "w", "s", "ep", "ee", "u", "T")}
+        rec = {k: [] for k in ("t", "x", "q", "w", "s", "u", "T")}
+        from attopt.simulation.controllers import Need
+        needs = Need.NONE
+        for c in self.controllers:
+            needs |= c.needs
+        self._full_env = getattr(self.navigation, "kind", "") != "truth"
+        self._field_only = bool(needs & Need.FIELD)
         n_u = pl.n_u
         wall0 = time.perf_counter()
         sub = self.truth.substeps
         for k in range(K + 1):
             t = k * self.dt_s
-            env_now = None if self.environment is None else self.environment.at(t)
+            env_now = None
+            if self.environment is not None:
+                if self._full_env:
+                    env_now = self.environment.at(t)
+                elif self._field_only:
+                    r_N, _ = self.environment.orbit.state(t)
+                    env_now = _FieldOnly(self.environment.field.field_N(r_N, t))
             est = self.navigation.estimate(t, x, env_now)
             while pending and pending[0][0] <= t + 1e-12:
                 _, part, idx = pending.pop(0)
@@ -251,12 +272,6 @@ class ClosedLoop:
                 rec["q"].append(est.q_BN)
                 rec["w"].append(est.omega_B)
                 rec["s"].append(self.navigation.sigma_att_rad())
-                if self.guidance is not None:
-                    sig = attitude_error(x[xl["q_BN"]], x[xl["omega_B"]], self.guidance, t)[0]
-                    rec["ep"].append(4 * np.arctan(np.linalg.norm(sig)))
-                else:
-                    rec["ep"].append(np.nan)
-                rec["ee"].append(float(_angle(est.q_BN, x[xl["q_BN"]])))
                 rec["u"].append(U.mean(axis=1))
                 rec["T"].append(T)
             if k == K:
@@ -279,8 +294,18 @@ class ClosedLoop:
             if callable(extra):
                 counters[c.name] = extra()
         nav_stats = getattr(self.navigation, "stats", {})
-        return SimulationRun(pl, np.array(rec["t"]), np.array(rec["x"]), np.array(rec["q"]),
-                             np.array(rec["w"]), np.array(rec["s"]), np.array(rec["ep"]),
-                             np.array(rec["ee"]), np.array(rec["u"]), np.array(rec["T"]),
+        X = np.array(rec["x"])
+        tt = np.array(rec["t"])
+        q_true = X[:, xl["q_BN"]]
+        q_est = np.array(rec["q"])
+        if self.guidance is not None:
+            q_ref = np.array([self.guidance.at(ti)[0] for ti in tt])
+            ep = _angle(q_ref, q_true)
+        else:
+            ep = np.full(len(tt), np.nan)
+        ee = _angle(q_est, q_true)
+        return SimulationRun(pl, tt, X, q_est,
+                             np.array(rec["w"]), np.array(rec["s"]), ep,
+                             ee, np.array(rec["u"]), np.array(rec["T"]),
                              {k: np.array(v) for k, v in times.items()}, counters,
                              self.faults_log, wall, {"navigation": nav_stats})

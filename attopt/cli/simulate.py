@@ -1,0 +1,72 @@
+"""``attopt simulate FILE [--out DIR] [--force] [--json] [--no-plots] [-q]``: fly a closed-loop
+scenario and write its results.
+
+Writes into DIR (default ``results/<sanitised scenario name>``; the output-folder rule of
+:mod:`attopt.io`): ``history.csv``/``.npz`` (truth, estimate, errors, commands; columns named
+with frame and unit), ``summary.json`` (pointing and estimation error, settle time, wheel
+momenta, actuator effort, controller step times, fallbacks, faults) and the PNG plots of
+:mod:`attopt.plots.simulation`. A progress bar (tqdm) is shown on a terminal; ``-q`` or a
+non-terminal stderr turns it off.
+
+Exit codes as for ``solve``: 0 the run completed (and met ``output.pointing_requirement_deg``
+after ``settle_s`` when one is given); 1 the run failed (non-finite state, solver failure) or
+missed its pointing requirement (the results are still written); 2 invalid input or an
+unusable ``--out`` (checked before the run; nothing written).
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+from attopt.cli.common import add_output_options, output_dir
+from attopt.io import jsonable
+
+
+def register(sub):
+    """Add the ``simulate`` sub-command to an ``argparse`` sub-parser collection."""
+    p = sub.add_parser("simulate", help="fly a closed-loop scenario (controller, allocation, "
+                                        "actuators, sensors, MEKF) and write its results",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("file", help="closed-loop scenario YAML (docs/scenario-schema.md; "
+                                "problems/sim_*.yaml)")
+    add_output_options(p, default_help="results/<sanitised scenario name>")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.set_defaults(func=run)
+
+
+def _tty() -> bool:
+    try:
+        return bool(sys.stderr.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+def run(args) -> int:
+    """Run the command; returns the exit code (see the module docstring)."""
+    from attopt.simulation.build import SimulationScenario
+    from attopt.simulation.run import save_run, simulate
+    sc = SimulationScenario.from_yaml(args.file)      # all validation first
+    out = output_dir(args, sc.name)                   # then --out, before the run
+    progress = _tty() and not getattr(args, "quiet", False)
+    r = simulate(sc, progress=progress)
+    s = save_run(r, out, plots=not args.no_plots, force=args.force)
+    if args.json:
+        print(json.dumps(jsonable(s), indent=2))
+    else:
+        pe = s["pointing_error"]
+        after = pe["after_settle"] or {}
+        print(f"{args.file}: '{s['scenario']}', {s['duration_s']:g} s simulated in "
+              f"{s['wall_time_s']:.3g} s -> {out}")
+        if after:
+            print(f"  pointing error after {s['settle_s']:g} s: RMS {after['rms_deg']:.3g} deg, "
+                  f"max {after['max_deg']:.3g} deg, final {pe['final_deg']:.3g} deg"
+                  + (f" (requirement {pe['requirement_deg']:.3g} deg, settled at "
+                     f"{pe['settle_time_s']} s)" if pe.get("requirement_deg") else ""))
+        print(f"  final rate {s['rate']['final_deg_s']:.3g} deg/s; fallbacks "
+              f"{s['counters']['fallbacks']}")
+    if s["pointing_error"].get("met_after_settle") is False:
+        print(f"attopt simulate: pointing requirement {pe['requirement_deg']:g} deg not met "
+              "after settle_s", file=sys.stderr)
+        return 1
+    return 0

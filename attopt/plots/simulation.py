@@ -1,0 +1,120 @@
+"""Plots of a closed-loop run (:class:`attopt.simulation.loop.SimulationRun`).
+
+Files: ``pointing.png`` (pointing error, log scale, with the requirement line and the settle
+time), ``rates.png`` (body rates), ``actuators.png`` (each input block normalised to its limit,
+one panel per block, and the actuator states against their limits), ``estimation.png``
+(estimation error with the filter's 3-sigma, log scale), ``timing.png`` (controller step
+times), ``sky.png`` (boresight +z_B and the body axes on the equal-area sky map, with the target
+direction).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_run"]
+
+RAD2DEG = 180 / np.pi
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _save(plt, fig, path):
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_run(run, out_dir) -> list:
+    """Write the PNG files of the module docstring into ``out_dir`` (created if missing);
+    returns their paths. Time in s, angles in deg, rates in deg/s, inputs normalised."""
+    plt = _plt()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sc = run.extra.get("scenario")
+    t = run.t_s
+    files = []
+    fig, ax = plt.subplots(figsize=(8, 4))
+    if np.any(np.isfinite(run.err_point_rad)):
+        ax.semilogy(t, np.maximum(run.err_point_rad * RAD2DEG, 1e-12), label="pointing error")
+    if sc is not None and sc.requirement_rad is not None:
+        ax.axhline(sc.requirement_rad * RAD2DEG, color="r", ls="--", label="requirement")
+    if sc is not None and sc.settle_s > 0:
+        ax.axvline(sc.settle_s, color="k", ls=":", label="settle_s")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("angle B to R (deg)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    files.append(_save(plt, fig, out / "pointing.png"))
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    w = run.block("omega_B") * RAD2DEG
+    for i, a in enumerate("xyz"):
+        ax.plot(t, w[:, i], label=f"omega_{a}")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("body rate (deg/s)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    files.append(_save(plt, fig, out / "rates.png"))
+
+    pl = run.plant
+    blocks = list(pl.u_layout.blocks) + [b for b in pl.x_layout.blocks[2:]]
+    if blocks:
+        fig, axs = plt.subplots(len(blocks), 1, figsize=(8, 2.6 * len(blocks)), squeeze=False)
+        for ax, b in zip(axs[:, 0], blocks):
+            is_u = b in pl.u_layout.blocks
+            v = run.input_block(b.name) if is_u else run.block(b.name)
+            lim = np.maximum(np.abs(np.array(b.lower)), np.abs(np.array(b.upper)))
+            fin = np.isfinite(lim) & (lim > 0)
+            norm = np.where(fin, lim, 1.0)
+            for i in range(v.shape[1]):
+                ax.plot(t, v[:, i] / norm[i], lw=0.8, label=f"{b.name}[{i + 1}]")
+            if np.any(fin):
+                for y in (-1, 1):
+                    ax.axhline(y, color="r", ls="--", lw=0.8)
+            ax.set_ylabel(f"{b.name} / limit" if np.any(fin) else f"{b.name} ({b.unit})")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=7, ncol=4)
+        axs[-1, 0].set_xlabel("t (s)")
+        files.append(_save(plt, fig, out / "actuators.png"))
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.semilogy(t, np.maximum(run.err_est_rad * RAD2DEG, 1e-12), label="estimation error")
+    s3 = 3 * np.linalg.norm(run.sigma_att_rad, axis=1) * RAD2DEG
+    if np.any(s3 > 0):
+        ax.semilogy(t, np.maximum(s3, 1e-12), "k--", label="3 sigma (norm)")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("deg")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    files.append(_save(plt, fig, out / "estimation.png"))
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for name, v in run.controller_time_s.items():
+        if len(v):
+            ax.hist(np.asarray(v) * 1e3, bins=50, alpha=0.6,
+                    label=f"{name}: median {np.median(v) * 1e3:.3g} ms, p99 "
+                          f"{np.percentile(v, 99) * 1e3:.3g} ms")
+    ax.set_xlabel("controller step wall time (ms)")
+    ax.set_ylabel("calls")
+    ax.legend(fontsize=8)
+    files.append(_save(plt, fig, out / "timing.png"))
+
+    from attopt.dynamics.quaternion import quat_rotate_to_inertial
+    from attopt.plots.sky import BODY_AXES, draw_path, sky_axes
+    fig = plt.figure(figsize=(9, 5))
+    ax = sky_axes(fig, title="body axes on the sky (N, equal-area)")
+    q = run.block("q_BN")
+    for (name, axis), col in zip(BODY_AXES.items(), ("C0", "C1", "C4")):
+        draw_path(ax, quat_rotate_to_inertial(q, np.broadcast_to(axis, (len(q), 3))),
+                  color=col, label=name)
+    ax.legend(fontsize=8, loc="lower right")
+    files.append(_save(plt, fig, out / "sky.png"))
+    return files
