@@ -31,7 +31,7 @@ from pathlib import Path
 from attopt.io import default_output_dir, prepare_output_dir
 
 __all__ = ["verbosity_parent", "add_output_options", "output_dir", "configure_logging",
-           "SubcommandAdder"]
+           "reset_logging", "SubcommandAdder"]
 
 _HANDLER_NAME = "attopt-cli"
 
@@ -107,7 +107,8 @@ def configure_logging(verbose: int = 0, quiet: bool = False, stream=None) -> int
     root.addHandler(h)
     root.setLevel(level)
     root.propagate = False
-    logging.getLogger("attopt.ipopt").setLevel(logging.DEBUG if verbose >= 2 else logging.INFO)
+    logging.getLogger("attopt.ipopt").setLevel(logging.DEBUG if verbose >= 2 and not quiet
+                                               else logging.INFO)
     logging.captureWarnings(True)
     warn = logging.getLogger("py.warnings")
     for h2 in list(warn.handlers):
@@ -121,6 +122,20 @@ def configure_logging(verbose: int = 0, quiet: bool = False, stream=None) -> int
         warn.addHandler(null)
     warn.propagate = False
     return level
+
+
+def reset_logging() -> None:
+    """Undo :func:`configure_logging` (the command is over): remove its handlers, let
+    ``attopt`` records propagate again and stop capturing warnings."""
+    for name in ("attopt", "py.warnings"):
+        lg = logging.getLogger(name)
+        for h in list(lg.handlers):
+            if getattr(h, "name", None) == _HANDLER_NAME:
+                lg.removeHandler(h)
+        lg.propagate = True
+    logging.getLogger("attopt").setLevel(logging.NOTSET)
+    logging.getLogger("attopt.ipopt").setLevel(logging.NOTSET)
+    logging.captureWarnings(False)
 
 
 def _isatty(stream) -> bool:
