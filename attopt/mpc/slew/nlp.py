@@ -44,6 +44,62 @@ class SlewNLP:
     n_w: int
     build_time_s: float = 0.0
     fractions: np.ndarray = None  # interval lengths as fractions of t_f (sum 1)
+    n_def: int = 0  # defect rows per interval
+    n_path: int = 0  # path-constraint rows per interval
+
+    def map_multipliers(self, old: "SlewNLP", lam_x, lam_g):
+        """Multipliers of ``old`` (another grid of the same problem, e.g. a coarser or nested
+        one) carried over to this grid, as a warm start ``(lam_x0, lam_g0)``.
+
+        Continuity/collocation multipliers are costates: interpolated linearly in time at each
+        new interval's end. Input-bound, collocation-state-bound and path multipliers are
+        measures over their interval: scaled by the new interval's share of the old one.
+        Node-state bound multipliers are interpolated per unit time and scaled by the new
+        nodes' share of time; the two end nodes (fixed states) and the end conditions are
+        copied.
+        """
+        lam_x, lam_g = np.asarray(lam_x).ravel(), np.asarray(lam_g).ravel()
+        so = np.concatenate([[0.0], np.cumsum(old.fractions)])
+        sn = np.concatenate([[0.0], np.cumsum(self.fractions)])
+        No, Nn, nx, nu = old.N, self.N, self.nx, self.nu
+        mid = 0.5 * (sn[:-1] + sn[1:])
+        k = np.clip(np.searchsorted(so, mid, side="right") - 1, 0, No - 1)  # old interval
+        r = self.fractions / old.fractions[k]  # share of the old interval
+        oT, oX, oU, oC = old._offsets()
+        nT, nX, nU, nC = self._offsets()
+        lx = np.zeros(self.n_w)
+        if self.free_time and old.free_time:
+            lx[nT] = lam_x[oT]
+        Xo = lam_x[oX:oU].reshape(No + 1, nx)
+        w_o = np.diff(so)
+        dens_o = np.empty(No + 1)  # time share of each old node
+        dens_o[1:-1] = 0.5 * (w_o[:-1] + w_o[1:])
+        dens_o[[0, -1]] = 1.0
+        w_n = np.diff(sn)
+        dens_n = np.empty(Nn + 1)
+        dens_n[1:-1] = 0.5 * (w_n[:-1] + w_n[1:])
+        dens_n[[0, -1]] = 1.0
+        Xn = np.stack([np.interp(sn, so, Xo[:, i] / dens_o) for i in range(nx)], 1) * \
+            dens_n[:, None]
+        Xn[0], Xn[-1] = Xo[0], Xo[-1]
+        lx[nX:nU] = Xn.ravel()
+        lx[nU:nC] = (lam_x[oU:oC].reshape(No, nu)[k] * r[:, None]).ravel()
+        if self.degree and old.degree == self.degree:
+            nc = nx * self.degree
+            lx[nC:] = (lam_x[oC:].reshape(No, nc)[k] * r[:, None]).ravel()
+        lg = np.zeros(len(self.lbg))
+        D = lam_g[:old.n_def * No].reshape(No, old.n_def)
+        # costate at each old node j >= 1 is the multiplier of the defect ending there
+        lam_nodes = np.vstack([D[:1], D])  # node 0 gets interval 0's
+        Dn = np.stack([np.interp(sn[1:], so, lam_nodes[:, i]) for i in range(old.n_def)], 1)
+        lg[:self.n_def * Nn] = Dn.ravel()
+        o_po, o_pn = old.n_def * No, self.n_def * Nn
+        if self.n_path:
+            P = lam_g[o_po:o_po + old.n_path * No].reshape(No, old.n_path)
+            lg[o_pn:o_pn + self.n_path * Nn] = (P[k] * r[:, None]).ravel()
+        tail_o = lam_g[o_po + old.n_path * No:]
+        lg[o_pn + self.n_path * Nn:] = tail_o
+        return lx, lg
 
     def node_times(self, T) -> np.ndarray:
         """Node times (s) for final time ``T``."""
@@ -196,6 +252,148 @@ def _interval_function(problem, plant, d, M, margins, sx, su):
     return F, lo, up
 
 
+def _tail_function(problem, plant, margins, sx):
+    """SX function ``(X_N scaled, p) -> end conditions``: the error quaternion's vector part
+    (= 0) and scalar part (>= 0, the ``+q_f`` representative), the final rate (= omega_f,
+    scaled) and the cones at the final node. Returns ``(Function, lower, upper)``."""
+    nx = plant.n_x
+    XNs = ca.SX.sym("XN", nx)
+    P = ca.SX.sym("p", nx + 4 + 3 + 1)
+    qfp, wfp = P[nx:nx + 4], P[nx + 4:nx + 7]
+    XN = XNs * ca.DM(sx)
+    iq, iw = plant.x_layout["q_BN"], plant.x_layout["omega_B"]
+    qerr = quat_error_expr(qfp, XN[iq])
+    out = [qerr[0:3], qerr[3], (XN[iw] - wfp) / ca.DM(sx[iw])]
+    lo = [np.zeros(3), [0.0], np.zeros(3)]
+    up = [np.zeros(3), [np.inf], np.zeros(3)]
+    for e, elo, ehi in _cone_exprs(problem, XN[iq], margins):  # cones hold at t_f too
+        out.append(e)
+        lo.append([elo])
+        up.append([ehi])
+    F = ca.Function("tail", [XNs, P], [ca.vertcat(*out)], ["XN", "p"], ["g"])
+    return F, np.concatenate([np.ravel(a) for a in lo]), np.concatenate([np.ravel(a) for a in up])
+
+
+def _structured_derivatives(F, Ftail, *, N, nx, nu, d, free_time, sT, frac, energy_weight,
+                            w, P, g, n_g):
+    """``jac_g`` and ``hess_lag`` Functions for IPOPT assembled interval by interval.
+
+    The constraint Jacobian and the Hessian of the Lagrangian of a multiple-shooting /
+    collocation NLP are block-sparse: interval ``k`` couples only ``(X_k, Xc_k, U_k, X_{k+1})``
+    and the final time. Their blocks are computed by small SX functions of one interval
+    (symbolic Jacobian and Hessian of its constraints and Lagrangian, evaluated for all intervals
+    at once through ``map``) and scattered into the global sparse matrices by a constant sparse
+    matrix. This is the same exact Hessian CasADi would derive from the whole MX graph, at a
+    fraction of the evaluation cost (the whole-graph Hessian needs one forward-over-reverse
+    sweep of every interval per colour of the global sparsity, about 20 here).
+    """
+    n_def, n_path = F.size1_out(0), F.size1_out(1)
+    n_r = n_def + n_path
+    nT = 1 if free_time else 0
+    Xk, Xn = ca.SX.sym("Xk", nx), ca.SX.sym("Xn", nx)
+    Xc, Uk = ca.SX.sym("Xc", nx * d), ca.SX.sym("Uk", nu)
+    Ts, Tp = ca.SX.sym("Ts", nT), ca.SX.sym("Tp")
+    sk, fk = ca.SX.sym("sk"), ca.SX.sym("fk")
+    T = Ts[0] * sT if free_time else Tp
+    defect, path, energy = F(Xk, Xc, Uk, T * sk, T * fk, Xn)
+    rows = ca.vertcat(defect, path)
+    v = ca.vertcat(Xk, Xc, Uk, Ts, Xn)
+    Jb = ca.jacobian(rows, v)
+    lam_r, sigma = ca.SX.sym("lam", n_r), ca.SX.sym("sigma")
+    L = ca.dot(lam_r, rows) + sigma * energy_weight * energy
+    Hb = ca.triu(ca.hessian(L, v)[0])
+    args = [Xk, Xc, Uk, Ts, Xn, sk, fk, Tp]
+    FJ = ca.Function("interval_jac", args, [ca.vertcat(*Jb.nonzeros())])
+    FH = ca.Function("interval_hess", args + [lam_r, sigma],
+                     [ca.vertcat(*Hb.nonzeros()) if Hb.nnz() else ca.SX(0, 1)])
+    XNs, Pt = ca.SX.sym("XN", nx), ca.SX.sym("p", P.numel())
+    gt = Ftail(XNs, Pt)
+    n_t = gt.numel()
+    lam_t = ca.SX.sym("lam_t", n_t)
+    Jt = ca.jacobian(gt, XNs)
+    Ht = ca.triu(ca.hessian(ca.dot(lam_t, gt), XNs)[0])
+    FJt = ca.Function("tail_jac", [XNs, Pt], [ca.vertcat(*Jt.nonzeros())])
+    FHt = ca.Function("tail_hess", [XNs, Pt, lam_t],
+                      [ca.vertcat(*Ht.nonzeros()) if Ht.nnz() else ca.SX(0, 1)])
+
+    # global indices of the block entries
+    o_X = nT
+    o_U = o_X + nx * (N + 1)
+    o_C = o_U + nu * N
+    k = np.arange(N)[:, None]
+
+    def col_of(j):  # decision-vector index of block variable j for every interval (N,)
+        if j < nx:
+            return o_X + k[:, 0] * nx + j
+        j -= nx
+        if j < nx * d:
+            return o_C + k[:, 0] * nx * d + j
+        j -= nx * d
+        if j < nu:
+            return o_U + k[:, 0] * nu + j
+        j -= nu
+        if j < nT:
+            return np.zeros(N, dtype=int)
+        j -= nT
+        return o_X + (k[:, 0] + 1) * nx + j
+
+    def row_of(r):  # constraint index of block row r for every interval
+        return r + k[:, 0] * n_def if r < n_def else n_def * N + k[:, 0] * n_path + (r - n_def)
+
+    def scatter(n_rows, n_cols, entries, sym):
+        """Sparsity of the sum of ``entries`` (lists of (row array, col array)) and the constant
+        matrix that sums the stacked block nonzeros into its nonzeros (column-major)."""
+        r = np.concatenate([e[0] for e in entries]).astype(np.int64)
+        c = np.concatenate([e[1] for e in entries]).astype(np.int64)
+        if sym:
+            r, c = np.minimum(r, c), np.maximum(r, c)
+        key = c * n_rows + r
+        uniq, inv = np.unique(key, return_inverse=True)
+        sp = ca.Sparsity.triplet(n_rows, n_cols, (uniq % n_rows).tolist(),
+                                 (uniq // n_rows).tolist())
+        Smat = ca.DM(ca.Sparsity.triplet(len(uniq), len(key), inv.tolist(),
+                                         list(range(len(key)))), 1.0)
+        return sp, Smat
+
+    # Jacobian: block entries (interval-major: entry e of interval k is at k * nnz + e)
+    jr, jc = Jb.sparsity().get_triplet()
+    entries = [(np.stack([row_of(r) for r in jr], 1).ravel() if jr else np.zeros(0),
+                np.stack([col_of(c) for c in jc], 1).ravel() if jc else np.zeros(0))]
+    tr, tc = Jt.sparsity().get_triplet()
+    entries.append((n_r * N + np.array(tr, dtype=int), o_X + N * nx + np.array(tc, dtype=int)))
+    spJ, SJ = scatter(n_g, w.numel(), entries, False)
+    hr, hc = Hb.sparsity().get_triplet()
+    hentries = [(np.stack([col_of(r) for r in hr], 1).ravel() if hr else np.zeros(0),
+                 np.stack([col_of(c) for c in hc], 1).ravel() if hc else np.zeros(0))]
+    thr, thc = Ht.sparsity().get_triplet()
+    hentries.append((o_X + N * nx + np.array(thr, dtype=int),
+                     o_X + N * nx + np.array(thc, dtype=int)))
+    spH, SH = scatter(w.numel(), w.numel(), hentries, True)
+
+    # MX evaluation over the grid
+    Xs = ca.reshape(w[o_X:o_U], nx, N + 1)
+    Us = ca.reshape(w[o_U:o_C], nu, N)
+    Xcs = ca.reshape(w[o_C:], nx * d, N)
+    Tsm = ca.repmat(w[0:nT], 1, N)
+    s_left = ca.DM(np.concatenate([[0.0], np.cumsum(frac)[:-1]])).T
+    f_int = ca.DM(frac).T
+    Tpm = ca.repmat(P[P.numel() - 1], 1, N)
+    margs = [Xs[:, :N], Xcs, Us, Tsm, Xs[:, 1:], s_left, f_int, Tpm]
+    nzJ = ca.vertcat(ca.vec(FJ.map(N)(*margs)), FJt(Xs[:, N], P))
+    jac_fn = ca.Function("nlp_jac_g", [w, P], [g, ca.MX(spJ, ca.mtimes(SJ, nzJ))],
+                         ["x", "p"], ["g", "jac_g_x"])
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
+    lam_def = ca.reshape(lam_g[:n_def * N], n_def, N)
+    lam_path = ca.reshape(lam_g[n_def * N:n_r * N], n_path, N)
+    lam_rows = ca.vertcat(lam_def, lam_path)
+    nzH = ca.vertcat(ca.vec(FH.map(N)(*margs, lam_rows, ca.repmat(lam_f, 1, N))),
+                     FHt(Xs[:, N], P, lam_g[n_r * N:]))
+    hess_fn = ca.Function("nlp_hess_l", [w, P, lam_f, lam_g],
+                          [ca.MX(spH, ca.mtimes(SH, nzH))],
+                          ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return jac_fn, hess_fn
+
+
 def build_nlp(problem, plant, N: int, *, T_scale: float, w_scale: float,
               margins: dict | None = None, ipopt_options: dict | None = None,
               graph: str = "auto", fractions=None) -> SlewNLP:
@@ -219,7 +417,9 @@ def build_nlp(problem, plant, N: int, *, T_scale: float, w_scale: float,
     nx, nu = plant.n_x, plant.n_u
     d = opts.collocation_degree if opts.method is Method.COLLOCATION else 0
     M = opts.substeps if not d else 1
-    use_mx = graph == "mx" or (graph == "auto" and N > 40)
+    if graph == "auto":
+        graph = "structured"
+    use_mx = graph in ("mx", "structured")
     S = ca.MX if use_mx else ca.SX
 
     # --- scaling ----------------------------------------------------------------------------
@@ -241,7 +441,7 @@ def build_nlp(problem, plant, N: int, *, T_scale: float, w_scale: float,
     Us = S.sym("U", nu, N)
     Xcs = S.sym("Xc", nx * d, N)
     P = S.sym("p", nx + 4 + 3 + 1)  # x0, q_f, omega_f, T_fixed
-    qfp, wfp, Tfix = P[nx:nx + 4], P[nx + 4:nx + 7], P[nx + 7]
+    Tfix = P[nx + 7]
     T = Ts[0] * sT if free_time else Tfix
     frac = np.full(N, 1.0 / N) if fractions is None else np.asarray(fractions, dtype=float)
     if frac.shape != (N,) or np.any(frac <= 0) or abs(frac.sum() - 1) > 1e-12:
@@ -264,17 +464,10 @@ def build_nlp(problem, plant, N: int, *, T_scale: float, w_scale: float,
         g.append(ca.vec(path[:, 1:]) if False else ca.vec(path))
         lbg.append(np.tile(plo, N))
         ubg.append(np.tile(pup, N))
-    XN = Xs[:, N] * ca.DM(sx)
-    qerr = quat_error_expr(qfp, XN[0:4])
-    g += [qerr[0:3], qerr[3], (XN[4:7] - wfp) / ca.DM(sx[4:7])]
-    lbg += [np.zeros(3), [0.0], np.zeros(3)]
-    ubg += [np.zeros(3), [np.inf], np.zeros(3)]
-    # path constraints that hold at the final node too (cones, needs_inputs=False)
-    if problem.cones or any(not c.needs_inputs for c in plant.constraints):
-        for e, lo, hi in _cone_exprs(problem, XN[0:4], margins):
-            g.append(e)
-            lbg.append([lo])
-            ubg.append([hi])
+    Ftail, tlo, tup = _tail_function(problem, plant, margins, sx)
+    g.append(Ftail(Xs[:, N], P))
+    lbg.append(tlo)
+    ubg.append(tup)
 
     if obj.kind is ObjectiveKind.MINIMUM_TIME:
         J = Ts[0]
@@ -306,8 +499,15 @@ def build_nlp(problem, plant, N: int, *, T_scale: float, w_scale: float,
     if logging.getLogger("attopt.ipopt").isEnabledFor(logging.DEBUG):  # attopt -vv
         ipopt.update({"ipopt.print_level": 5, "print_time": True})
     ipopt.update(ipopt_options or {})
+    if graph == "structured":
+        ew = {ObjectiveKind.MINIMUM_TIME: 0.0, ObjectiveKind.MINIMUM_ENERGY: 1.0}.get(
+            obj.kind, obj.energy_weight / sT if obj.kind is ObjectiveKind.WEIGHTED else 0.0)
+        jac_fn, hess_fn = _structured_derivatives(
+            F, Ftail, N=N, nx=nx, nu=nu, d=d, free_time=free_time, sT=sT, frac=frac,
+            energy_weight=ew, w=w, P=P, g=nlp["g"], n_g=nlp["g"].numel())
+        ipopt.update({"jac_g": jac_fn, "hess_lag": hess_fn})
     solver = ca.nlpsol("slew", "ipopt", nlp, ipopt)
     return SlewNLP(solver, N, free_time, nx, nu, d, sx, su, sT, lbx, ubx,
                    np.concatenate([np.ravel(a) for a in lbg]),
                    np.concatenate([np.ravel(a) for a in ubg]), n_w,
-                   time.perf_counter() - t0, frac)
+                   time.perf_counter() - t0, frac, n_def, int(plo.size))

@@ -9,8 +9,12 @@ switch between two nodes, so its final time carries an O(h) error. Two refinemen
   variables of a small NLP (multiple shooting over arcs, ``steps_per_arc`` RK4 steps each). Its
   final time is the exact optimum of that switching structure up to the RK4 error, checked
   afterwards by re-integration.
-* **Mesh doubling** (done by the caller) where the solution is not bang-bang (singular arcs,
-  active rate or cone constraints, norm-bounded torque).
+* **Local mesh refinement** (:func:`plan_refinement`, driven by the caller) where the solution
+  is not bang-bang (singular arcs, active rate or cone constraints, norm-bounded torque): each
+  input jump that falls inside an interval is located from the value the direct solution holds
+  there (the duration-weighted mean of the transition intervals, projected on the step between
+  the levels either side) and a node is inserted at that time; the other intervals of the
+  transition are halved. Every refined grid contains the previous one (nested grids).
 """
 from __future__ import annotations
 
@@ -22,7 +26,8 @@ import numpy as np
 from attopt.dynamics.integrators import rk4_fold_function, simulate_zoh
 from attopt.dynamics.symbolic import quat_error_expr
 
-__all__ = ["BangBang", "detect_bang_bang", "switching_time_optimisation"]
+__all__ = ["BangBang", "detect_bang_bang", "switching_time_optimisation",
+           "jump_intervals", "plan_refinement", "RefinementPlan"]
 
 
 @dataclass(frozen=True)
@@ -136,3 +141,112 @@ def switching_time_optimisation(plant, x0, q_f, omega_f, bb: BangBang, *, steps_
     dur = np.maximum(wopt[:n_arcs], 0.0)
     Xa = wopt[n_arcs:].reshape(n_arcs + 1, nx)
     return status, dur, Xa, S.stats()["iter_count"]
+
+
+def jump_intervals(U, lower, upper, rel=1e-2, contrast=10.0):
+    """Intervals next to a jump of some input (a switch, or the entry/exit of a constrained
+    arc): the places where a piecewise-constant grid cannot put the discontinuity. A jump is a
+    step larger than ``rel`` of the input's range and ``contrast`` times its median step (so a
+    smoothly varying input is not mistaken for a discontinuous one). ``U`` (N, nu) in the
+    inputs' units, ``lower``/``upper`` (nu,) their bounds (may be infinite)."""
+    U = np.asarray(U, dtype=float)
+    span = np.where(np.isfinite(upper - lower), upper - lower,
+                    np.maximum(np.max(np.abs(U), axis=0), 1e-12))
+    d = np.abs(np.diff(U, axis=0))
+    typical = np.median(d, axis=0) if len(d) else np.zeros(U.shape[1])
+    jump = np.any((d > rel * span) & (d > contrast * typical), axis=1)  # between k and k+1
+    marked = np.zeros(len(U), dtype=bool)
+    marked[:-1] |= jump
+    marked[1:] |= jump
+    return np.flatnonzero(marked)
+
+
+@dataclass(frozen=True)
+class RefinementPlan:
+    """A nested refinement of a grid.
+
+    ``fractions`` : the new interval lengths as fractions of t_f (sum 1), containing every old
+    node; ``transitions`` : number of input jumps found; ``unresolved`` : how many of them do not
+    yet lie on a node (0 = every jump is on a node, the grid needs no further refinement);
+    ``chattering`` : jumps on more than half the grid (the plan is a uniform doubling).
+    """
+
+    fractions: np.ndarray
+    transitions: int
+    unresolved: int
+    chattering: bool = False
+
+
+def _runs(idx):
+    """Contiguous runs of sorted integer indices."""
+    if len(idx) == 0:
+        return []
+    cut = np.flatnonzero(np.diff(idx) > 1) + 1
+    return np.split(np.asarray(idx), cut)
+
+
+def plan_refinement(U, fractions, lower, upper, *, level_tol=1e-3, cut_limits=(0.05, 0.95)):
+    """Plan one nested refinement of a piecewise-constant input history.
+
+    ``U`` (N, nu) inputs held on intervals of relative lengths ``fractions`` (N,), bounds
+    ``lower``/``upper`` (nu,). For every run of intervals around an input jump
+    (:func:`jump_intervals`) with a settled level on both sides, the switch time is estimated
+    from the run's duration-weighted mean input ``u_bar``: the fraction of the run spent at the
+    old level is ``f = (u_bar - u_after).(u_before - u_after) / |u_before - u_after|^2``. A jump
+    is *resolved* when every interval of its run already holds one of the two levels (to
+    ``level_tol`` of the step); otherwise the interval holding the estimated switch is cut there
+    (at ``cut_limits`` of its length at most) and the other intervals of the run are halved.
+    Runs touching the ends of the grid or without a clear step are halved. Returns a
+    :class:`RefinementPlan`, or ``None`` when there is no jump.
+    """
+    U = np.asarray(U, dtype=float)
+    frac = np.asarray(fractions, dtype=float)
+    N = len(U)
+    marked = jump_intervals(U, lower, upper)
+    if marked.size == 0:
+        return None
+    if marked.size > N / 2:  # chattering: one uniform doubling
+        return RefinementPlan(np.repeat(frac / 2, 2), int(marked.size), int(marked.size), True)
+    cuts = {}  # interval -> cut positions as fractions of that interval
+    runs = _runs(marked)
+    unresolved = 0
+    for run in runs:
+        a, b = int(run[0]), int(run[-1])
+        halve = {k: [0.5] for k in run}
+        if a == 0 or b == N - 1:
+            cuts.update(halve)
+            unresolved += 1
+            continue
+        ub, ua = U[a - 1], U[b + 1]
+        step = ub - ua
+        n2 = float(step @ step)
+        span = np.where(np.isfinite(upper - lower), upper - lower, np.abs(step) + 1e-300)
+        if not np.any(np.abs(step) > 1e-2 * span):
+            cuts.update(halve)
+            unresolved += 1
+            continue
+        seg = U[a:b + 1]
+        off = np.minimum(np.linalg.norm(seg - ub, axis=1), np.linalg.norm(seg - ua, axis=1))
+        if np.all(off <= level_tol * np.sqrt(n2)):
+            continue  # every interval at one of the two levels: the jump is on a node
+        unresolved += 1
+        h = frac[a:b + 1]
+        ubar = (h[:, None] * seg).sum(0) / h.sum()
+        f = float(np.clip((ubar - ua) @ step / n2, 0.0, 1.0))
+        ts = f * h.sum()
+        edges = np.concatenate([[0.0], np.cumsum(h)])
+        k = int(np.clip(np.searchsorted(edges, ts, side="right") - 1, 0, len(h) - 1))
+        c = float(np.clip((ts - edges[k]) / h[k], *cut_limits))
+        cuts.update(halve)
+        cuts[a + k] = [c]
+    if unresolved == 0:
+        return RefinementPlan(frac.copy(), len(runs), 0)
+    new = []
+    for k, fk in enumerate(frac):
+        if k in cuts:
+            c = cuts[k][0]
+            new += [fk * c, fk * (1 - c)]
+        else:
+            new.append(fk)
+    new = np.array(new)
+    return RefinementPlan(new / new.sum(), len(runs), unresolved)

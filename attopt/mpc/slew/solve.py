@@ -38,7 +38,8 @@ from attopt.dynamics.quaternion import quat_error, quat_to_axis_angle
 from attopt.errors import SolverFailed, VerificationFailed
 from attopt.mpc.slew.guess import eigenaxis_time, initial_state, perturbed_guesses
 from attopt.mpc.slew.nlp import build_nlp
-from attopt.mpc.slew.refine import detect_bang_bang, switching_time_optimisation
+from attopt.mpc.slew.refine import (detect_bang_bang, plan_refinement,
+                                    switching_time_optimisation)
 from attopt.mpc.slew.solution import Solution
 from attopt.mpc.slew.verify import verify_trajectory
 from attopt.problem.spec import ObjectiveKind
@@ -47,7 +48,8 @@ __all__ = ["solve"]
 
 _log = logging.getLogger(__name__)  # progress: stage, multi-start k of n, refinement rounds
 
-_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+_OPTIMAL = "Solve_Succeeded"
+_OK = (_OPTIMAL, "Solved_To_Acceptable_Level")
 COARSE_INTERVALS = 20
 MULTISTART_MAX_ITER = 300
 _MARGIN_FLOOR = {"keep": 1e-4}  # rad, extra tightening of a violated cone beyond 1.5 x  # a guess that needs more than this is not worth finishing
@@ -95,23 +97,27 @@ class _Context:
         self.iterations = 0
         self.t0 = time.perf_counter()
         self.failed_stage = None
+        self.lam = None  # (nlp, lam_x, lam_g) of the last optimiser run
 
     def nlp(self, N, margins=None, max_iter=None, fractions=None, warm=False):
         t0 = time.perf_counter()
         ip = {"ipopt.max_iter": max_iter} if max_iter else {}
-        if warm:  # the start is a converged solution on a nearby grid: start the barrier low
-            ip.update({"ipopt.mu_init": WARM_MU_INIT, "ipopt.mu_strategy": "monotone",
-                       "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6})
+        if warm:  # started from a converged solution and its multipliers on a nearby grid
+            ip.update(WARM_OPTIONS)
         nlp = build_nlp(self.problem, self.plant, N, T_scale=self.T_ref, w_scale=self.w_scale,
                         margins=margins, ipopt_options=ip, fractions=fractions)
         self.stages.append({"stage": f"build N={N}", "time_s": time.perf_counter() - t0})
         return nlp
 
-    def run(self, nlp, T, X, U, label):
+    def run(self, nlp, T, X, U, label, lam=None):
+        """Solve ``nlp`` from ``(T, X, U)`` (and multipliers ``lam = (lam_x, lam_g)`` of this
+        grid when warm); the solution's multipliers are kept in ``self.lam`` with its NLP."""
         t0 = time.perf_counter()
         lbx, ubx = nlp.bounds_with_initial_state(self.x0, self.x_final)
         w0 = nlp.pack(T, X, U)
-        sol = nlp.solver(x0=w0, p=self.p, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+        kw = {} if lam is None else {"lam_x0": lam[0], "lam_g0": lam[1]}
+        sol = nlp.solver(x0=w0, p=self.p, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, **kw)
+        self.lam = (nlp, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
         st = nlp.solver.stats()
         status = st["return_status"]
         it = int(st["iter_count"])
@@ -132,6 +138,20 @@ class _Context:
                   T_opt, it, time.perf_counter() - t0, time.perf_counter() - self.t0)
         ok = status in _OK and np.all(np.isfinite(Xo)) and np.all(np.isfinite(Uo))
         return ok, status, float(T_opt), Xo, Uo, f
+
+    def run_warm(self, N, fractions, T, X, U, label, margins=None):
+        """Solve on ``N`` intervals (``fractions``) from ``(T, X, U)`` and the multipliers of the
+        last solution (``self.lam``, carried over to the new grid); if that does not end at
+        IPOPT's optimum, once more from a cold barrier. Returns ``run``'s tuple and the NLP."""
+        prev = self.lam
+        res = None
+        for warm in ((True, False) if prev is not None else (False,)):
+            nlp = self.nlp(N, margins, fractions=fractions, warm=warm)
+            lam = nlp.map_multipliers(*prev) if warm else None
+            res = self.run(nlp, T, X, U, label + ("" if warm else " (cold restart)"), lam=lam)
+            if res[0] and res[1] == _OPTIMAL:
+                break
+        return (*res, nlp)
 
     def verify(self, t_nodes, X, U, samples=12):
         return verify_trajectory(self.problem, self.plant, t_nodes, X, U, q_f=self.q_f,
@@ -159,8 +179,8 @@ def solve(problem, *, allow_failure: bool = False) -> Solution:
                                          f"start {k + 1} of {n_starts} ({g.label}) N={Nc}")
         table.append({"guess": g.label, "status": status, "objective": f,
                       "final_time_s": T})
-        if ok and (best is None or f < best[-1] - 1e-9):
-            best = (T, X, U, f)
+        if ok and (best is None or f < best[3] - 1e-9):
+            best = (T, X, U, f, ctx.lam)
         elif not ok and np.all(np.isfinite(X)) and np.all(np.isfinite(U)) and np.isfinite(T):
             failed.append((T, X, U, f, status))
     if best is None:
@@ -171,14 +191,16 @@ def solve(problem, *, allow_failure: bool = False) -> Solution:
             raise SolverFailed(msg, status=statuses)
         T, X, U, f, _ = min(failed, key=lambda c: _candidate_error(ctx, *c[:3]))
         return _finish(ctx, False, statuses, T, X, U, f, table, t_start, False, message=msg)
-    T, X, U, f = best
+    T, X, U, f, ctx.lam = best
 
     # ---- 2. fine grid --------------------------------------------------------------------
     margins = {}
     nlp = nlp_c
     if Nc != N:
-        nlp = ctx.nlp(N)
         T, X, U = _resample(T, X, U, N)
+        # cold: multipliers carried over from the coarse grid can steer IPOPT to another
+        # local optimum (seen on keep_out_sun), the coarse states and inputs do not
+        nlp = ctx.nlp(N)
         ok, status, T, X, U, f = ctx.run(nlp, T, X, U, f"fine N={N}")
         if not ok:
             ctx.failed_stage = "fine grid"
@@ -212,9 +234,9 @@ def solve(problem, *, allow_failure: bool = False) -> Solution:
             for k, v in viol.items():
                 if v > opts.verify_tolerance:
                     margins[k] = margins.get(k, 0.0) + 1.5 * v + _MARGIN_FLOOR.get(k[:4], 1e-6)
-            nlp = ctx.nlp(Nf, margins, fractions=ctx.frac)
-            ok, status, T, X, U, f = ctx.run(nlp, T, X, U, f"N={Nf}, constraints tightened "
-                                             f"{ {k: float(f'{m:.3g}') for k, m in margins.items()} }")
+            ok, status, T, X, U, f, nlp = ctx.run_warm(
+                Nf, ctx.frac, T, X, U, f"N={Nf}, constraints tightened "
+                f"{ {k: float(f'{m:.3g}') for k, m in margins.items()} }", margins=margins)
             t_nodes = nlp.node_times(T)
             if not ok:
                 ctx.failed_stage = "constraint tightening"
@@ -284,73 +306,121 @@ def _refine(ctx, nlp, T, X, U, f):
     return _local_mesh_refinement(ctx, T, X, U)
 
 
-WARM_MU_INIT = 1e-5
+WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-6,
+                "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_bound_frac": 1e-9,
+                "ipopt.warm_start_slack_bound_push": 1e-9,
+                "ipopt.warm_start_slack_bound_frac": 1e-9,
+                "ipopt.warm_start_mult_bound_push": 1e-9}
 LOCAL_REFINEMENT_ROUNDS = 4
 LOCAL_REFINEMENT_RTOL = 1e-6
-
-
-def _jump_intervals(U, lower, upper, rel=1e-2, contrast=10.0):
-    """Intervals next to a jump of some input (a switch, or the entry/exit of a constrained
-    arc): the places where a piecewise-constant grid cannot put the discontinuity. A jump is a
-    step larger than ``rel`` of the input's range and ``contrast`` times its median step (so a
-    smoothly varying input is not mistaken for a discontinuous one)."""
-    span = np.where(np.isfinite(upper - lower), upper - lower,
-                    np.maximum(np.max(np.abs(U), axis=0), 1e-12))
-    d = np.abs(np.diff(U, axis=0))
-    typical = np.median(d, axis=0) if len(d) else np.zeros(U.shape[1])
-    jump = np.any((d > rel * span) & (d > contrast * typical), axis=1)  # between k and k+1
-    marked = np.zeros(len(U), dtype=bool)
-    marked[:-1] |= jump
-    marked[1:] |= jump
-    return np.flatnonzero(marked)
+ACCEPT_RTOL = 1e-8  # a refined round may not end above the previous t_f by more than this
+WARM_SEQUENCE = (True, False)
 
 
 def _local_mesh_refinement(ctx, T, X, U):
-    """Halve the intervals next to input jumps, re-solve warm, repeat until t_f settles.
+    """Insert nodes at the input jumps, re-solve warm, repeat until t_f settles.
 
-    Where the optimum is not bang-bang (active rate, momentum or cone constraints), the direct
-    t_f converges only as the intervals holding each discontinuity shrink; halving just those
-    intervals makes that convergence cheap. Stops when t_f changes by less than
-    ``LOCAL_REFINEMENT_RTOL`` (relative) or after ``LOCAL_REFINEMENT_ROUNDS``; falls back to
-    the previous grid if a round fails. Chattering solutions (jumps on more than half of the
-    grid) are refined once uniformly instead.
+    Where the optimum is not bang-bang (active rate, momentum or cone constraints, norm-bounded
+    torque), the direct t_f converges only as the discontinuities of the input come to lie on
+    nodes: :func:`~attopt.mpc.slew.refine.plan_refinement` locates each jump inside its interval
+    and cuts the interval there (nested grids). A round is **accepted** only if IPOPT solved it
+    to optimality (``Solve_Succeeded``, not ``Solved_To_Acceptable_Level``) and its t_f is not
+    above the previous round's (the previous solution is feasible on the finer grid, so the
+    discrete optimum cannot rise, up to ``ACCEPT_RTOL`` for the changed RK4 steps); a round that
+    fails either test is re-solved once from a cold barrier, and if it fails again refinement
+    stops on the previous grid. Stops when every jump lies on a node, when t_f changes by less
+    than ``LOCAL_REFINEMENT_RTOL`` (relative), or after ``LOCAL_REFINEMENT_ROUNDS``. Chattering
+    solutions (jumps on more than half of the grid) are refined once uniformly instead.
     """
     plant = ctx.plant
     lo, up = plant.u_layout.lower, plant.u_layout.upper
     frac = np.full(len(U), 1.0 / len(U))
     history = [float(T)]
+    rounds = []
     method = "local_mesh_refinement"
+    settled = "round limit"
     for rnd in range(LOCAL_REFINEMENT_ROUNDS):
-        marked = _jump_intervals(U, lo, up)
-        if marked.size == 0:
+        plan = plan_refinement(U, frac, lo, up)
+        if plan is None:
+            settled = "no input jump" if rnd == 0 else "every input jump on a node"
             break
-        if marked.size > len(U) / 2:  # chattering: one uniform doubling and stop
-            split = np.arange(len(U))
+        if plan.unresolved == 0:
+            settled = "every input jump on a node"
+            break
+        if plan.chattering:
             method = "mesh_doubling"
-        else:
-            split = marked
-        new_frac = []
-        for k, fk in enumerate(frac):
-            new_frac += [fk / 2, fk / 2] if k in set(split.tolist()) else [fk]
-        new_frac = np.array(new_frac)
-        nlp = ctx.nlp(len(new_frac), fractions=new_frac, warm=True)
+        new_frac = plan.fractions
         T1, X1, U1 = _resample(T, X, U, len(new_frac), frac_old=frac, frac_new=new_frac)
-        ok, status, T1, X1, U1, f1 = ctx.run(nlp, T1, X1, U1,
-                                             f"mesh refinement {rnd + 1}: N={len(new_frac)}")
-        if not ok:
+        label = f"mesh refinement {rnd + 1}: N={len(new_frac)}"
+        accepted, why = False, ""
+        prev = ctx.lam
+        for warm in WARM_SEQUENCE:
+            nlp = ctx.nlp(len(new_frac), fractions=new_frac, warm=warm)
+            lam = nlp.map_multipliers(prev[0], prev[1], prev[2]) if warm else None
+            ok, status, T2, X2, U2, f2 = ctx.run(nlp, T1, X1, U1,
+                                                 label + ("" if warm else " (cold restart)"),
+                                                 lam=lam)
+            rose = T2 > history[-1] * (1 + ACCEPT_RTOL) and not _rise_explained(
+                ctx, T, X, U, frac)
+            rounds.append({"intervals": int(len(new_frac)), "final_time_s": float(T2),
+                           "status": status, "warm": warm, "accepted": bool(
+                               ok and status == _OPTIMAL and not rose)})
+            if ok and status == _OPTIMAL and not rose:
+                accepted = True
+                break
+            why = (f"t_f rose to {T2:.10g} s" if ok and rose else f"status {status}")
+        if not accepted:
+            settled = f"round {rnd + 1} rejected ({why}); previous grid kept"
+            ctx.lam = prev
+            ctx.stages.append({"stage": f"mesh refinement {rnd + 1} rejected: {why}"})
+            _log.info("mesh refinement %d rejected: %s", rnd + 1, why)
             break
-        T, X, U, frac = T1, X1, U1, new_frac
+        T, X, U, frac = T2, X2, U2, new_frac
         history.append(float(T))
-        if method == "mesh_doubling" or abs(history[-1] - history[-2]) <= \
-                LOCAL_REFINEMENT_RTOL * history[-1]:
+        if method == "mesh_doubling":
+            settled = "chattering: one uniform doubling"
+            break
+        if abs(history[-1] - history[-2]) <= LOCAL_REFINEMENT_RTOL * history[-1]:
+            settled = f"t_f changed by less than {LOCAL_REFINEMENT_RTOL:g} (relative)"
             break
     if len(history) == 1:
+        ctx.stages.append({"stage": f"mesh refinement: nothing to refine ({settled})"})
         return None
     ctx.frac = frac
     t_nodes = T * np.concatenate([[0.0], np.cumsum(frac)])
     return t_nodes, X, U, float(T), {"method": method, "final_time_history_s": history,
+                                     "rounds": rounds, "settled": settled,
                                      "intervals": int(len(U)),
                                      "min_interval_s": float(T * np.min(frac))}
+
+
+def _between_node_constraints(ctx):
+    """Names (as in :class:`Verification`) of the path constraints on states, which the grid
+    enforces only at its nodes and RK4 substeps."""
+    problem = ctx.problem
+    names = [f"{c.kind.value}:{c.name}" for c in problem.cones]
+    rl = problem.rate_limit
+    names += ["rate_limit"] if (rl is not None and rl.max_rad_s is not None) else []
+    names += ["rate_norm_limit"] if (rl is not None and rl.max_norm_rad_s is not None) else []
+    names += [c.name for c in ctx.plant.constraints if not c.needs_inputs]
+    xl, xu = ctx.plant.x_layout.lower, ctx.plant.x_layout.upper
+    att = ctx.plant.x_layout["omega_B"].stop
+    if np.any(np.isfinite(xl[att:]) | np.isfinite(xu[att:])):
+        names.append("actuator_state_bounds")
+    return names
+
+
+def _rise_explained(ctx, T, X, U, frac):
+    """Whether a refined round may end above the previous t_f: only when the previous solution
+    violates a state path constraint between its nodes (re-integrated), which the finer grid,
+    enforcing it at more points, corrects. With input constraints only, the previous solution is
+    feasible on the nested grid (up to the RK4 error) and t_f cannot rise."""
+    names = _between_node_constraints(ctx)
+    if not names:
+        return False
+    t_nodes = T * np.concatenate([[0.0], np.cumsum(frac)])
+    ver = ctx.verify(t_nodes, X, U, samples=8)
+    return any(ver.violations.get(k, 0.0) > ctx.problem.solver.verify_tolerance for k in names)
 
 
 def _candidate_error(ctx, T, X, U):
