@@ -32,8 +32,8 @@ class FileKind:
         ``"module:function"``; the function takes the path and returns the validated object
         or raises :class:`~attopt.errors.SpecError`.
     describe : str or None
-        ``"module:function"`` turning that object into a one-line description (default: its
-        ``name``).
+        ``"module:function"`` turning that object into a one-line description (default: the
+        title and the object's ``name``).
     """
 
     name: str
@@ -48,9 +48,10 @@ FILE_KINDS = [
              ("spacecraft", "actuators", "initial", "final", "objective", "constraints",
               "solver", "environment", "reference"),
              "attopt.problem.loader:load_problem", "attopt.cli.check:describe_problem"),
-    FileKind("estimation", "estimation scenario",
-             ("seed", "duration_s", "orbit", "attitude", "sensors", "estimator", "output"),
-             "attopt.scenario.loader:load_scenario", "attopt.cli.check:describe_scenario"),
+    FileKind("scenario", "scenario (estimation or closed loop)",
+             ("seed", "duration_s", "orbit", "attitude", "sensors", "estimator", "output",
+              "controller", "manoeuvre", "simulation"),
+             "attopt.scenario.loader:load_any_scenario", "attopt.cli.check:describe_scenario"),
 ]
 """The registered file kinds, in priority order for ties."""
 
@@ -84,14 +85,18 @@ def detect_kind(data, source: str = "<input>") -> FileKind:
 
 def describe_problem(problem) -> str:
     """One line on a :class:`~attopt.problem.spec.SlewProblem`."""
-    return (f"'{problem.name}', {problem.objective.kind.value}, {len(problem.actuators)} "
+    return (f"slew problem '{problem.name}', {problem.objective.kind.value}, {len(problem.actuators)} "
             f"actuator set(s), {len(problem.cones)} cone(s), {problem.solver.method.value} "
             f"with {problem.solver.intervals} intervals")
 
 
 def describe_scenario(sc) -> str:
-    """One line on an estimation :class:`~attopt.scenario.loader.Scenario`."""
-    return (f"'{sc.name}', {sc.duration_s:g} s, {sc.profile} attitude, gyro + "
+    """One line on an estimation :class:`~attopt.scenario.loader.Scenario`, or the object's
+    own ``describe()`` (closed-loop scenarios)."""
+    if hasattr(sc, "describe"):
+        text = sc.describe()
+        return text.split("OK: ", 1)[1] if "OK: " in text else text
+    return (f"estimation scenario '{sc.name}', {sc.duration_s:g} s, {sc.profile} attitude, gyro + "
             f"{', '.join(sc.sensors) or 'no other sensor'}"
             + (f", Wahba {sc.wahba_method}" if sc.wahba_method else ""))
 
@@ -124,6 +129,7 @@ def register(sub):
 def run(args) -> int:
     """Run the command; returns the exit code (0 valid, 2 invalid)."""
     fk, obj = check_file(args.file, args.kind)
-    text = _resolve(fk.describe)(obj) if fk.describe else repr(getattr(obj, "name", obj))
-    print(f"{args.file}: OK: {fk.title} {text}")
+    text = (_resolve(fk.describe)(obj) if fk.describe
+            else f"{fk.title} {getattr(obj, 'name', '')!r}")
+    print(f"{args.file}: OK: {text}")
     return 0
