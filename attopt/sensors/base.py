@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
-from typing import Mapping, Protocol, runtime_checkable
+from typing import ClassVar, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -26,6 +26,10 @@ from attopt.arrays import FrozenMap, readonly
 
 from attopt.dynamics.quaternion import check_unit_quaternion, quat_to_dcm
 from attopt.errors import DimensionError, NonFiniteError, SpecError
+from attopt.validate import checked
+
+MAX_SAMPLES = 100_000_000
+"""Most sample instants :func:`sample_times` returns (a bound on memory)."""
 
 __all__ = [
     "MeasurementKind", "Measurement", "Mounting", "Sensor", "perturb_direction", "quantise",
@@ -113,6 +117,7 @@ def _unit(v, field):
 
 # ------------------------------------------------------------------------------ small rotations
 
+@checked
 def small_rotation_quat(phi) -> np.ndarray:
     """Quaternion (scalar last) of rotation vector(s) ``phi`` (rad, (..., 3)), exact for any size.
 
@@ -124,6 +129,7 @@ def small_rotation_quat(phi) -> np.ndarray:
     return np.concatenate([0.5 * np.sinc(a / (2 * np.pi)) * phi, np.cos(a / 2)], -1)
 
 
+@checked(nonzero=('q',))
 def rotvec_from_quat(q) -> np.ndarray:
     """Rotation vector(s) (rad, (..., 3), ``|phi| <= pi``, the short way) of unit quaternion(s)
     ``q`` (scalar last); exact inverse of :func:`small_rotation_quat`."""
@@ -136,6 +142,7 @@ def rotvec_from_quat(q) -> np.ndarray:
     return f * q[..., :3]
 
 
+@checked
 def rotvec_to_dcm(phi) -> np.ndarray:
     """Attitude matrix (..., 3, 3) of the frame rotated by rotation vector ``phi`` (rad) from
     the reference frame; ``I - [phi x]`` to first order."""
@@ -170,6 +177,7 @@ class Mounting:
         object.__setattr__(self, "misalignment_rad", readonly(m))
 
     @classmethod
+    @checked(nonzero=("boresight_B", "axis_S", "reference_B"))
     def from_boresight(cls, boresight_B, axis_S=(0.0, 0.0, 1.0), reference_B=None,
                        misalignment_rad=(0.0, 0.0, 0.0)) -> "Mounting":
         """Mounting that puts sensor axis ``axis_S`` along ``boresight_B``.
@@ -201,14 +209,17 @@ class Mounting:
         """True mounting DCM (with misalignment)."""
         return rotvec_to_dcm(self.misalignment_rad) @ self.A_SB
 
+    @checked
     def true_sensor_from_inertial(self, q_BN) -> np.ndarray:
         """True ``A_SN = A_SB_true A_BN`` (..., 3, 3) for attitude(s) ``q_BN``."""
         return self.A_SB_true @ quat_to_dcm(q_BN)
 
+    @checked
     def to_body(self, v_S) -> np.ndarray:
         """Body components ``A_SB^T v_S`` of sensor-frame vectors, with the nominal mounting."""
         return np.einsum("ji,...j->...i", self.A_SB, np.asarray(v_S, dtype=float))
 
+    @checked(nonzero=('axis_S',))
     def axis_B(self, axis_S) -> np.ndarray:
         """Nominal body components of a sensor axis (e.g. the boresight)."""
         return self.A_SB.T @ np.asarray(axis_S, dtype=float)
@@ -216,6 +227,7 @@ class Mounting:
 
 # ------------------------------------------------------------------------ noise and quantisation
 
+@checked(nonzero=('u',), nonneg=('sigma_rad',))
 def perturb_direction(u, sigma_rad, rng: np.random.Generator) -> np.ndarray:
     """Unit vectors ``u`` (..., 3) rotated by a random small rotation perpendicular to ``u``.
 
@@ -233,6 +245,7 @@ def perturb_direction(u, sigma_rad, rng: np.random.Generator) -> np.ndarray:
     return np.cos(a) * u + np.sinc(a / np.pi) * e
 
 
+@checked(nonneg=('lsb',))
 def quantise(x, lsb):
     """Round ``x`` to the nearest multiple of ``lsb`` (no-op where ``lsb == 0``)."""
     x = np.asarray(x, dtype=float)
@@ -241,6 +254,7 @@ def quantise(x, lsb):
     return np.where(lsb > 0, np.round(x / safe) * safe, x)
 
 
+@checked(nonneg=('limit',), allow_inf=('limit',))
 def saturate(x, limit):
     """Clip ``x`` to ``[-limit, limit]`` (``inf`` = no limit); returns (clipped, saturated)."""
     x = np.asarray(x, dtype=float)
@@ -248,12 +262,19 @@ def saturate(x, limit):
     return np.clip(x, -limit, limit), np.abs(x) > limit
 
 
+@checked(positive=('rate_hz',))
 def sample_times(rate_hz: float, t0_s: float, tf_s: float, phase_s: float = 0.0) -> np.ndarray:
     """Sample instants (s) of a sensor at ``rate_hz`` in ``[t0_s, tf_s]``, offset by ``phase_s``."""
     check_positive(rate_hz, "rate_hz")
+    if tf_s < t0_s:
+        raise SpecError(f"the interval ends ({tf_s:g} s) before it starts ({t0_s:g} s)",
+                        field="tf_s")
     dt = 1.0 / rate_hz
     k0 = np.ceil((t0_s - phase_s) / dt - 1e-9)
     k1 = np.floor((tf_s - phase_s) / dt + 1e-9)
+    if k1 - k0 > MAX_SAMPLES:
+        raise SpecError(f"more than {MAX_SAMPLES} samples; shorten the interval or lower the rate",
+                        field="rate_hz")
     return phase_s + dt * np.arange(k0, k1 + 1)
 
 
@@ -300,6 +321,8 @@ class Measurement:
     aux : mapping of str to read-only arrays
         Sensor-specific extras (raw outputs, code words, the true gyro bias, ...).
     """
+
+    _attopt_nonfinite_ok: ClassVar[bool] = True  # NaN marks invalid samples (the contract)
 
     t: np.ndarray
     value: np.ndarray

@@ -27,7 +27,8 @@ import numpy as np
 
 from attopt.dynamics.quaternion import dcm_to_quat, quat_rotate_to_body, quat_to_dcm
 from attopt.environment.orbit import MU_EARTH, R_EARTH
-from attopt.errors import SpecError
+from attopt.errors import DimensionError, SpecError
+from attopt.validate import checked
 from attopt.sensors.base import (Measurement, MeasurementKind, check_finite, check_nonneg,
                                  check_positive, prepare_inputs, readonly)
 
@@ -74,6 +75,7 @@ class GpsConstellation:
         if i.shape != () or not 0 <= float(i) <= np.pi:
             raise SpecError("inclination must be a scalar in [0, pi] rad", field="i_rad")
 
+    @checked
     def positions_N(self, t_s: float) -> np.ndarray:
         """Satellite positions (n, 3) in ``N`` (m) at time ``t_s`` (s)."""
         n_tot = self.n_planes * self.per_plane
@@ -92,6 +94,7 @@ def _wrap_cycles(x):
     return x - np.round(x)
 
 
+@checked(positive=("length_m", "wavelength_m", "length_tol_m", "ratio_threshold"))
 def resolve_baseline(S_N, frac_cycles, length_m: float, wavelength_m: float = GPS_L1_WAVELENGTH_M,
                      length_tol_m: float = 0.02, ratio_threshold: float = 3.0):
     """Integer ambiguity search for one baseline.
@@ -120,15 +123,29 @@ def resolve_baseline(S_N, frac_cycles, length_m: float, wavelength_m: float = GP
     """
     S = check_finite(S_N, "S_N")
     f = check_finite(frac_cycles, "frac_cycles")
+    if S.ndim != 2 or S.shape[1] != 3:
+        raise DimensionError(f"S_N must have shape (n, 3), got {S.shape}", field="S_N")
     n = S.shape[0]
     if n < 3:
         raise SpecError("need at least three satellites per baseline", field="S_N")
+    if f.shape != (n,):
+        raise DimensionError(f"frac_cycles must have one phase per satellite ({n},), got "
+                             f"{f.shape}", field="frac_cycles")
+    if np.any(np.max(np.abs(S), axis=-1) == 0):
+        raise SpecError("a line of sight has zero length", field="S_N")
+    S = S / np.linalg.norm(S, axis=-1, keepdims=True)
     lam = wavelength_m
     best3 = max(itertools.combinations(range(n), 3),
                 key=lambda c: abs(np.linalg.det(S[list(c)])))
     idx = np.array(best3)
+    if abs(np.linalg.det(S[idx])) < 1e-9:
+        raise SpecError("the lines of sight are coplanar: the baseline is not observable",
+                        field="S_N")
     S3inv = np.linalg.inv(S[idx])
     kmax = int(np.ceil(length_m / lam)) + 1
+    if (2 * kmax + 1) ** 3 > 10**7:
+        raise SpecError(f"a {length_m:g} m baseline at {lam:g} m wavelength needs more than "
+                        "10 million integer candidates", field="length_m")
     grid = np.array(list(itertools.product(range(-kmax, kmax + 1), repeat=3)), dtype=float)
     b = (lam * (f[idx] + grid)) @ S3inv.T                              # (m, 3)
     keep = np.abs(np.linalg.norm(b, axis=-1) - length_m) <= length_tol_m
@@ -151,6 +168,7 @@ def resolve_baseline(S_N, frac_cycles, length_m: float, wavelength_m: float = GP
     return b_ls[best], K_all[best].astype(np.int64), float(ratio)
 
 
+@checked
 def attitude_from_baselines(b_B, b_N, weights=None) -> np.ndarray:
     """Least-squares attitude matrix ``A_BN`` with ``b_B ~ A_BN b_N``.
 
@@ -242,6 +260,7 @@ class GpsAttitudeSensor:
         if not isinstance(self.constellation, GpsConstellation):
             raise SpecError("must be a GpsConstellation", field="constellation")
 
+    @checked
     def visible_los_N(self, t_s: float, q_BN, r_N):
         """Unit lines of sight (n, 3) in ``N`` to the tracked satellites."""
         g = self.constellation.positions_N(t_s)

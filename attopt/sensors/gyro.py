@@ -28,6 +28,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from attopt.errors import DimensionError, NonFiniteError, SpecError
+from attopt.validate import checked
 from attopt.sensors.base import (Measurement, MeasurementKind, Mounting, check_nonneg, check_positive, check_vector, prepare_inputs,
                                  quantise, readonly, saturate, check_scale_and_coupling)
 
@@ -110,6 +111,7 @@ def _propagate(spec: GyroSpec, t_prev, b_prev_S, t, omega_B, rng):
     return w_S + b_mid + sig * rng.standard_normal((n, 3)), b
 
 
+@checked
 def simulate_gyro(spec: GyroSpec, t_s, omega_B, rng: np.random.Generator, bias0_S=None,
                   t_prev_s=None) -> Measurement:
     """Gyro output over a time history (vectorised).
@@ -194,6 +196,7 @@ class Gyro:
         return m[0] if scalar else m
 
 
+@checked(positive=('dt_s', 'm'))
 def allan_deviation(rate, dt_s: float, m) -> np.ndarray:
     """Overlapping Allan deviation of a rate signal (rad/s) sampled every ``dt_s``.
 
@@ -213,9 +216,13 @@ def allan_deviation(rate, dt_s: float, m) -> np.ndarray:
     array (len(m),) or (len(m), k)
     """
     r = np.asarray(rate, dtype=float)
+    if r.ndim not in (1, 2):
+        raise DimensionError(f"rate must have shape (n,) or (n, k), got {r.shape}", field="rate")
     theta = np.concatenate([np.zeros((1,) + r.shape[1:]), np.cumsum(r, axis=0) * dt_s])
     out = []
     for mi in np.atleast_1d(m):
+        if mi != int(mi):
+            raise SpecError(f"cluster sizes must be integers, got {mi}", field="m")
         mi = int(mi)
         if mi < 1 or 2 * mi >= theta.shape[0]:
             raise SpecError(f"cluster size {mi} out of range", field="m")
@@ -287,18 +294,22 @@ class MechanicalRateGyro:
         """``c / (2 sqrt(k J_z))``."""
         return float(self.c_Nms_rad / (2 * np.sqrt(self.k_Nm_rad * self.J_z_kgm2)))
 
+    @checked
     def steady_state_angle(self, omega_x_rad_s):
         """Steady output angle ``-h omega_x / k`` (rad) for a constant input rate (rad/s)."""
         return -self.h_rotor_Nms * np.asarray(omega_x_rad_s, dtype=float) / self.k_Nm_rad
 
+    @checked
     def rate_from_angle(self, theta_rad):
         """Input-rate estimate ``-k theta / h`` (rad/s) from the output angle (rad)."""
         return -self.k_Nm_rad * np.asarray(theta_rad, dtype=float) / self.h_rotor_Nms
 
+    @checked
     def rebalance_torque(self, omega_x_rad_s):
         """Torque (N m) that holds ``theta = 0`` (torque-rebalanced mode): ``h omega_x``."""
         return self.h_rotor_Nms * np.asarray(omega_x_rad_s, dtype=float)
 
+    @checked
     def simulate(self, t_s, omega_x_rad_s, theta0_rad: float = 0.0, theta_dot0_rad_s: float = 0.0):
         """Output angle and rate at times ``t_s`` (exact ZOH) for input rates ``omega_x``.
 
@@ -342,18 +353,22 @@ class RateIntegratingGyro:
         """``J_z / c`` (s)."""
         return self.J_z_kgm2 / self.c_Nms_rad
 
+    @checked
     def steady_state_rate(self, omega_x_rad_s):
         """Steady output-axis rate ``-h omega_x / c`` (rad/s)."""
         return -self.h_rotor_Nms * np.asarray(omega_x_rad_s, dtype=float) / self.c_Nms_rad
 
+    @checked
     def rate_from_output_rate(self, theta_dot_rad_s):
         """Input-rate estimate ``-c theta' / h`` (rad/s)."""
         return -self.c_Nms_rad * np.asarray(theta_dot_rad_s, dtype=float) / self.h_rotor_Nms
 
+    @checked
     def angle_from_output(self, theta_rad):
         """Input *angle* estimate ``-c theta / h`` (rad): the RIG integrates the rate."""
         return -self.c_Nms_rad * np.asarray(theta_rad, dtype=float) / self.h_rotor_Nms
 
+    @checked
     def simulate(self, t_s, omega_x_rad_s, theta0_rad: float = 0.0, theta_dot0_rad_s: float = 0.0):
         """Output angle (rad) and rate (rad/s) at ``t_s`` (exact ZOH) for input rates."""
         t = np.asarray(t_s, dtype=float)
@@ -364,6 +379,7 @@ class RateIntegratingGyro:
         return x[:, 0], x[:, 1]
 
 
+@checked(positive=('radius_m', 'n_turns'))
 def sagnac_time_difference(omega_rad_s, radius_m: float, n_turns: int = 1):
     """Arrival-time difference (s) of counter-propagating beams in a circular optical path of
     radius ``radius_m`` rotating at ``omega`` (rad/s): ``4 pi R^2 omega / (c^2 - omega^2 R^2)``
@@ -373,6 +389,7 @@ def sagnac_time_difference(omega_rad_s, radius_m: float, n_turns: int = 1):
     return n_turns * 4 * np.pi * radius_m**2 * w / (SPEED_OF_LIGHT**2 - (w * radius_m) ** 2)
 
 
+@checked(positive=('area_m2', 'n_turns'))
 def rate_from_sagnac(dt_s, area_m2: float, n_turns: int = 1):
     """Rate (rad/s) from the Sagnac time difference, first-order ``dt c^2 / (4 A n)``."""
     check_positive(area_m2, "area_m2")

@@ -31,6 +31,7 @@ import numpy as np
 from attopt.dynamics.quaternion import quat_rotate_to_body
 from attopt.environment.earth import angle_between
 from attopt.errors import SpecError
+from attopt.validate import checked
 from attopt.sensors.base import (Measurement, MeasurementKind, Mounting, check_finite,
                                  check_nonneg, check_positive, perturb_direction, prepare_inputs,
                                  quantise)
@@ -39,6 +40,7 @@ __all__ = ["horizon_vector", "horizon_angles", "StaticHorizonSensor", "nadir_ang
            "ScanningHorizonSensor"]
 
 
+@checked
 def horizon_vector(alpha_y_rad, alpha_z_rad) -> np.ndarray:
     """Earth unit vector in ``S`` (..., 3) from the static sensor's angles (notes' formula)."""
     ay = np.asarray(alpha_y_rad, dtype=float)
@@ -47,6 +49,7 @@ def horizon_vector(alpha_y_rad, alpha_z_rad) -> np.ndarray:
                                         -np.cos(az) * np.sin(ay)), -1)
 
 
+@checked(nonzero=('h_S',))
 def horizon_angles(h_S):
     """Inverse of :func:`horizon_vector`: ``alpha_y`` in [0, pi], ``alpha_z`` in (-pi, pi] (rad)."""
     h = np.asarray(h_S, dtype=float)
@@ -118,6 +121,7 @@ class StaticHorizonSensor:
                            sigma_rad=np.full(t.shape, self.sigma_rad))
 
 
+@checked(nonfinite_out=True)  # NaN = no nadir angle fits (documented)
 def nadir_angle_from_chord(Omega_rad, gamma_rad, rho_rad):
     """Both solutions ``eta`` (rad, (..., 2), ascending) of
     ``cos(rho) = cos(gamma) cos(eta) + sin(gamma) sin(eta) cos(Omega/2)``.
@@ -193,6 +197,7 @@ class ScanningHorizonSensor:
         check_nonneg(self.timing_sigma_s, "timing_sigma_s")
         check_positive(self.rate_hz, "rate_hz")
 
+    @checked(nonzero=('nadir_S',))
     def signal(self, phi_rad, nadir_S, rho_rad):
         """Detector signal (0..1) at scan phase(s) ``phi`` for the nadir ``nadir_S`` (..., 3)."""
         g = self.cone_half_angle_rad
@@ -202,6 +207,7 @@ class ScanningHorizonSensor:
         ang = np.arccos(np.clip(np.einsum("...k,...k->...", los, nadir_S[..., None, :]), -1, 1))
         return np.clip((np.asarray(rho_rad)[..., None] - ang) / self.ifov_rad + 0.5, 0, 1)
 
+    @checked(nonzero=('nadir_S',))
     def chord(self, nadir_S, rho_rad, rng=None):
         """Chord phase width ``Omega``, mid-phase and a found flag from the sampled signal.
 

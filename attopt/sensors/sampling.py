@@ -13,11 +13,13 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from attopt.dynamics.quaternion import check_unit_quaternion
 from attopt.errors import DimensionError, SpecError
+from attopt.validate import checked
 from attopt.sensors.base import Measurement, sample_times
 
 __all__ = ["interpolate_truth", "sample_sensor"]
 
 
+@checked
 def interpolate_truth(t_truth_s, q_BN, omega_B, t_s):
     """Attitude (slerp) and body rate (linear) of a truth history at times ``t_s``.
 
@@ -56,6 +58,7 @@ def interpolate_truth(t_truth_s, q_BN, omega_B, t_s):
     return qi, wi
 
 
+@checked(nonfinite_out=True)
 def sample_sensor(sensor, environment, t_truth_s, q_BN, omega_B, rng: np.random.Generator,
                   phase_s: float = 0.0) -> Measurement:
     """Measurements of ``sensor`` at its own rate over a truth history (one batched call).

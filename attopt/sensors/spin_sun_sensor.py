@@ -28,6 +28,7 @@ import numpy as np
 
 from attopt.dynamics.quaternion import quat_rotate_to_body
 from attopt.errors import SpecError
+from attopt.validate import checked
 from attopt.sensors.base import (Measurement, MeasurementKind, Mounting, check_finite,
                                  check_nonneg, check_positive, prepare_inputs, quantise)
 
@@ -46,6 +47,7 @@ def _spin_args(theta_rad, omega_rad_s):
     return th, w
 
 
+@checked
 def slit_delay_s(beta_rad, theta_rad, omega_rad_s):
     """Pulse interval ``tau = asin(tan(beta) tan(theta)) / omega`` (s); NaN-free: raises
     :class:`SpecError` when ``|tan(beta) tan(theta)| > 1`` (Sun beyond slit 2's reach)."""
@@ -56,6 +58,7 @@ def slit_delay_s(beta_rad, theta_rad, omega_rad_s):
     return np.arcsin(x) / np.asarray(omega_rad_s, dtype=float)
 
 
+@checked
 def sun_elevation_from_delay(tau_s, theta_rad, omega_rad_s):
     """Sun elevation ``beta`` (rad, signed) from ``tan(beta) = sin(omega tau) / tan(theta)``."""
     theta_rad, omega_rad_s = _spin_args(theta_rad, omega_rad_s)
@@ -63,13 +66,19 @@ def sun_elevation_from_delay(tau_s, theta_rad, omega_rad_s):
                      / np.tan(theta_rad))
 
 
+@checked(within={'d_theta_rad': (-0.8, 0.8), 'eps_rad': (-0.8, 0.8), 'delta_rad': (-3.15, 3.15)})
 def sun_elevation_from_delay_with_errors(tau_s, theta_rad, omega_rad_s, d_theta_rad=0.0,
                                          delta_rad=0.0, eps_rad=0.0):
     """Sun elevation (rad) from the notes' mounting-error model (sign of ``omega tau - delta``).
 
     Reduces to :func:`sun_elevation_from_delay` for zero errors.
     """
+    theta_rad, omega_rad_s = _spin_args(theta_rad, omega_rad_s)
+    _spin_args(np.asarray(theta_rad) + d_theta_rad + eps_rad, omega_rad_s)  # effective theta
     x = np.asarray(omega_rad_s) * np.asarray(tau_s, dtype=float) - delta_rad
+    if np.any(np.sin(x) == 0):
+        raise SpecError("omega tau - delta is a multiple of pi: no elevation fits this delay",
+                        field="tau_s")
     a = (np.tan(theta_rad + d_theta_rad + eps_rad) - np.tan(eps_rad) * np.cos(x)) / np.sin(x)
     cot = np.sqrt(a**2 + np.tan(eps_rad) ** 2)
     return np.sign(x) * np.arctan(1.0 / cot)
@@ -85,14 +94,17 @@ def _Rz(a):
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
+@checked(within={'d_theta_rad': (-0.8, 0.8), 'eps_rad': (-0.8, 0.8), 'delta_rad': (-3.15, 3.15)})
 def slit_normals_S(theta_rad, d_theta_rad=0.0, delta_rad=0.0, eps_rad=0.0):
     """Unit normals (2, 3) in ``S`` of the slit planes: slit 1 = ``Rz(delta) Rx(eps) y``,
     slit 2 = ``Rx(theta + d_theta + eps) y`` (both slits look along ``+x_S``)."""
+    _spin_args(theta_rad, 1.0)
     y = np.array([0.0, 1.0, 0.0])
     return np.stack([_Rz(delta_rad) @ _Rx(eps_rad) @ y,
                      _Rx(theta_rad + d_theta_rad + eps_rad) @ y])
 
 
+@checked(nonzero=('normals_S',), nonfinite_out='inf')  # inf = not seen
 def slit_crossing_azimuths(normals_S, beta_rad):
     """Sun azimuths ``psi`` (rad, (..., 2)) in ``S`` at which the Sun, at elevation ``beta``,
     lies in each slit plane on the look side (the root nearest ``+x_S``); NaN-free: a Sun the
@@ -167,6 +179,7 @@ class TwoSlitSpinSunSensor:
         if not 0 <= check_finite(self.min_illumination, "min_illumination") <= 1:
             raise SpecError("must be in [0, 1]", field="min_illumination")
 
+    @checked(nonzero=('omega_rad_s',))
     def pulse_interval(self, beta_rad, omega_rad_s):
         """True (geometric) pulse interval ``tau`` (s) and visibility flag for elevation(s)
         ``beta`` at spin rate ``omega`` (> 0: the Sun's azimuth in ``S`` decreases)."""

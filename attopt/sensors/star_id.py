@@ -27,6 +27,7 @@ from attopt.dynamics.quaternion import (check_unit_quaternion, quat_mul, quat_no
 from attopt.environment.snapshot import EnvironmentSnapshot
 from attopt.environment.stars import StarCatalogue
 from attopt.errors import DimensionError, SpecError
+from attopt.validate import checked
 from attopt.sensors.base import check_nonneg, check_positive, small_rotation_quat
 from attopt.sensors.star_tracker import StarTracker
 
@@ -75,6 +76,7 @@ class StarIdRates:
     n_stars: int
 
 
+@checked(positive=('search_radius_rad', 'refine_radius_rad'), skip=('u_B',))  # NaN rows = missed
 def identify_direct(u_B, q_BN_guess, catalogue: StarCatalogue, search_radius_rad: float,
                     refine: bool = False, refine_radius_rad: float | None = None,
                     tree: cKDTree | None = None) -> StarIdResult:
@@ -165,6 +167,7 @@ def _random_quaternions(n, rng):
     return quat_normalize(q)
 
 
+@checked(positive=('search_radius_rad', 'refine_radius_rad', 'n_frames'))
 def star_id_rates(tracker: StarTracker, search_radius_rad: float, rng: np.random.Generator,
                   n_frames: int = 200, attitude_error_rad: float = 0.0,
                   onboard: StarCatalogue | None = None, refine: bool = False,

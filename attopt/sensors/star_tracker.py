@@ -36,12 +36,14 @@ from attopt.dynamics.quaternion import dcm_to_quat, quat_rotate_to_inertial, qua
 from attopt.environment.earth import angle_between
 from attopt.environment.stars import StarCatalogue, load_default_catalogue
 from attopt.errors import DimensionError, SpecError
+from attopt.validate import checked
 from attopt.sensors.base import (Measurement, MeasurementKind, Mounting, check_finite,
                                  check_nonneg, check_positive, prepare_inputs, rotvec_to_dcm)
 
 __all__ = ["StarTracker", "focal_plane_project", "focal_plane_to_unit"]
 
 
+@checked(positive=('focal_length_m',))
 def focal_plane_to_unit(u, v, focal_length_m: float) -> np.ndarray:
     """Unit vector in ``S`` (boresight +y_S) of the star imaged at ``(u, v)`` (m) -- the notes'
     formula ``O = [-sin(phi) cos(lambda), cos(phi) cos(lambda), -sin(lambda)]``."""
@@ -52,6 +54,7 @@ def focal_plane_to_unit(u, v, focal_length_m: float) -> np.ndarray:
     return np.stack([-np.sin(phi) * np.cos(lam), np.cos(phi) * np.cos(lam), -np.sin(lam)], -1)
 
 
+@checked(positive=('focal_length_m',))
 def focal_plane_project(O_S, focal_length_m: float):
     """Focal-plane coordinates ``(u, v)`` (m) of unit vectors ``O_S`` (..., 3) in ``S``.
 
@@ -203,6 +206,7 @@ class StarTracker:
         return Measurement(t=t, value=qm, valid=valid, kind=MeasurementKind.QUATERNION,
                            cov_B=cov, aux=flags)
 
+    @checked
     def observe_stars(self, t_s: float, q_BN, omega_B, env, rng: np.random.Generator
                       ) -> Measurement:
         """Star unit vectors seen at a single time ``t_s`` (s).

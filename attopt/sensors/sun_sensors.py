@@ -21,6 +21,7 @@ import numpy as np
 
 from attopt.dynamics.quaternion import quat_rotate_to_body
 from attopt.errors import DimensionError, SpecError
+from attopt.validate import checked
 from attopt.sensors.base import (Measurement, MeasurementKind, Mounting, check_finite,
                                  check_nonneg, check_positive, prepare_inputs, quantise)
 
@@ -57,6 +58,7 @@ def _check_angle(value, name, upper=np.pi / 2):
         raise SpecError(f"must be in (0, {upper:.6g}] rad, got {value}", field=name)
 
 
+@checked
 def sun_vector_from_cosines(normals_B, cosines) -> np.ndarray:
     """Sun unit vector in ``B`` from cosine-sensor readings (notes: ``[cos th_i] = N s``).
 
@@ -161,6 +163,7 @@ class CosineSunSensor:
                            ref_N=env.sun_N, aux={"angle_rad": np.where(valid, ang, np.nan)})
 
 
+@checked(nonzero=('nadir_S', 'nadir_N', 'sun_N'), within={'earth_radius_rad': (0.0, np.pi / 2), 'albedo': (0.0, 1.0)})
 def albedo_fraction(normals_S, nadir_S, nadir_N, sun_N, earth_radius_rad, albedo):
     """Earth-albedo irradiance on cells, as a fraction of the direct solar irradiance.
 
@@ -173,6 +176,8 @@ def albedo_fraction(normals_S, nadir_S, nadir_N, sun_N, earth_radius_rad, albedo
     -------
     array (..., m)
     """
+    normals_S, nadir_S = np.asarray(normals_S, float), np.asarray(nadir_S, float)
+    nadir_N, sun_N = np.asarray(nadir_N, float), np.asarray(sun_N, float)
     view = np.sin(earth_radius_rad) ** 2
     lit = np.clip((1 - np.sum(nadir_N * sun_N, -1)) / 2, 0, 1)
     return albedo * (view * lit)[..., None] * np.clip(nadir_S @ normals_S.T, 0, None)
@@ -273,6 +278,7 @@ class TwoCellSunSensor:
                            aux={"currents_A": I, "difference_A": I[..., 0] - I[..., 1]})
 
 
+@checked
 def refraction_sun_angle(x_m, thickness_m: float, refractive_index: float):
     """Sun angle ``theta`` (rad) from the spot offset ``x`` (m) behind a slit on a refracting
     block of thickness ``h`` and index ``n`` -- the notes' ``sin(theta) = n x / sqrt(x^2 + h^2)``
@@ -353,6 +359,7 @@ class RefractiveSlitSunSensor:
         """1-sigma angle error at the boresight, ``n sigma_x / h`` (rad)."""
         return self.refractive_index * self.sigma_x_m / self.thickness_m
 
+    @checked(nonzero=('s_S',))
     def spot_offset_m(self, s_S) -> np.ndarray:
         """Noise-free spot offset ``x`` (m) for Sun unit vector(s) ``s_S`` (..., 3) in front."""
         s = np.asarray(s_S, dtype=float)
@@ -479,6 +486,7 @@ class SunPresenceSensor:
         _check_angle(self.half_width_rad, "half_width_rad")
         _check_angle(self.half_length_rad, "half_length_rad")
 
+    @checked(nonzero=('s_S',))
     def present(self, s_S, illumination) -> np.ndarray:
         """Boolean presence for Sun directions ``s_S`` (..., 3) in ``S``."""
         s_S = np.asarray(s_S, dtype=float)
@@ -497,6 +505,7 @@ class SunPresenceSensor:
 
 # ----------------------------------------------------------------------------- digital sensor
 
+@checked
 def gray_encode(k):
     """Gray code of non-negative integer(s) ``k``: ``k XOR (k >> 1)``."""
     k = np.asarray(k)
@@ -505,6 +514,7 @@ def gray_encode(k):
     return k ^ (k >> 1)
 
 
+@checked(positive=('n_bits',))
 def gray_decode(g, n_bits: int = 32):
     """Integer(s) of Gray code word(s) ``g`` (inverse of :func:`gray_encode`)."""
     g = np.asarray(g)
@@ -518,10 +528,14 @@ def gray_decode(g, n_bits: int = 32):
     return k
 
 
+@checked(positive=('n_bits', 'lsb_rad'))
 def digital_fov_rad(n_bits: int, lsb_rad: float = np.deg2rad(0.5)) -> float:
     """Field of view (rad) of an ``n_bits`` digital Sun sensor: ``2**n_bits * lsb``
     (each bit doubles it; notes: 7 bits -> 64 deg, 8 bits -> 128 deg at 0.5 deg LSB)."""
-    return float(2**n_bits * lsb_rad)
+    if n_bits != int(n_bits) or n_bits > 64:
+        raise SpecError(f"must be an integer number of bits in [1, 64], got {n_bits}",
+                        field="n_bits")
+    return float(2 ** int(n_bits) * lsb_rad)
 
 
 class SunCode(str, Enum):
@@ -605,6 +619,7 @@ class DigitalSunSensor:
         """Full field of view ``2**n_bits * lsb_rad`` (rad)."""
         return digital_fov_rad(self.n_bits, self.lsb_rad)
 
+    @checked
     def strip_fractions(self, theta_x_rad) -> np.ndarray:
         """Lit fraction (..., n_bits) of each strip's transparent area, LSB first."""
         p = (np.asarray(theta_x_rad, dtype=float) + self.fov_rad / 2) / self.lsb_rad
@@ -613,6 +628,7 @@ class DigitalSunSensor:
                           - _mask_integral(p - w / 2, i, self.code)) / w
                          for i in range(self.n_bits)], -1)
 
+    @checked
     def decode(self, bits) -> np.ndarray:
         """Angle (rad, cell centre) of bit arrays (..., n_bits), LSB first."""
         bits = np.asarray(bits).astype(np.int64)
