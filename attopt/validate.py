@@ -5,7 +5,8 @@
 sensors' ``measure()``:
 
 * every numeric argument is finite (``allow_inf`` names those where ``inf`` means "no limit"),
-  else :class:`~attopt.errors.SpecError` naming the argument;
+  else :class:`NonFiniteArgument` (a :class:`~attopt.errors.SpecError` naming the argument and
+  a :class:`~attopt.errors.NonFiniteError`);
 * declared domains are checked before any arithmetic: ``positive`` (> 0), ``nonneg`` (>= 0),
   ``nonzero`` (scalars != 0, vectors along the last axis of non-zero length), ``within`` (closed intervals
   ``{name: (lo, hi)}``), else :class:`SpecError` naming the argument;
@@ -30,7 +31,12 @@ import numpy as np
 
 from attopt.errors import AttoptError, DimensionError, NonFiniteError, SpecError
 
-__all__ = ["checked", "finite_result"]
+__all__ = ["checked", "finite_result", "NonFiniteArgument"]
+
+
+class NonFiniteArgument(SpecError, NonFiniteError):
+    """A NaN or Inf argument: both a :class:`SpecError` naming the argument (``field``) and a
+    :class:`NonFiniteError` (what ``measure()`` raises for non-finite inputs)."""
 
 _STATE = threading.local()
 
@@ -126,9 +132,9 @@ def checked(fn=None, *, positive=(), nonneg=(), nonzero=(), within=None, allow_i
             arrays[name] = a
             if name in allow_inf:
                 if np.any(np.isnan(a)):
-                    raise SpecError(f"{qual}: must not be NaN", field=name)
+                    raise NonFiniteArgument(f"{qual}: must not be NaN", field=name)
             elif not np.all(np.isfinite(a)):
-                raise SpecError(f"{qual}: must be finite, got {_short(v)}", field=name)
+                raise NonFiniteArgument(f"{qual}: must be finite, got {_short(v)}", field=name)
             if name in positive and np.any(a <= 0):
                 raise SpecError(f"{qual}: must be positive, got {_short(v)}", field=name)
             if name in nonneg and np.any(a < 0):

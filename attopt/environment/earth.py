@@ -9,6 +9,7 @@ import numpy as np
 
 from attopt.environment.orbit import R_EARTH
 from attopt.errors import DimensionError, SpecError
+from attopt.validate import checked
 
 __all__ = ["nadir_N", "earth_angular_radius", "gmst_rad", "angle_between"]
 
@@ -20,6 +21,7 @@ def _vec(r, name="r_N"):
     return r
 
 
+@checked(nonzero=('r_N',))
 def nadir_N(r_N) -> np.ndarray:
     """Unit vector from the spacecraft at ``r_N`` (m, ``N``) to the Earth's centre (``N``)."""
     r = _vec(r_N)
@@ -29,6 +31,7 @@ def nadir_N(r_N) -> np.ndarray:
     return -r / n
 
 
+@checked(positive=('radius_m',))
 def earth_angular_radius(r_N, radius_m: float = R_EARTH) -> np.ndarray:
     """Apparent angular radius ``rho = asin(R/|r|)`` (rad) of the Earth seen from ``r_N`` (m).
 
@@ -40,6 +43,7 @@ def earth_angular_radius(r_N, radius_m: float = R_EARTH) -> np.ndarray:
     return np.arcsin(radius_m / r)
 
 
+@checked
 def gmst_rad(jd_ut1) -> np.ndarray:
     """Greenwich mean sidereal angle (rad, in [0, 2 pi)) at Julian date(s) UT1 (IAU-82, Vallado
     Eq. 3-47); usable as ``TiltedDipole(gmst0_rad=gmst_rad(epoch_jd))``."""
@@ -49,6 +53,7 @@ def gmst_rad(jd_ut1) -> np.ndarray:
     return np.mod(np.deg2rad(sec / 240.0), 2 * np.pi)
 
 
+@checked(nonzero=('a', 'b'))
 def angle_between(a, b) -> np.ndarray:
     """Angle (rad, in [0, pi]) between vectors ``a`` and ``b`` (..., 3), robust near 0 and pi."""
     a = _vec(a, "a")

@@ -16,10 +16,24 @@ import casadi as ca
 import numpy as np
 
 from attopt.environment.orbit import OMEGA_EARTH
+from attopt.errors import DimensionError, SpecError
+from attopt.validate import checked
 
 R_REF_IGRF = 6371200.0  # m, IGRF reference radius
 
 __all__ = ["TiltedDipole", "IGRFField", "R_REF_IGRF"]
+
+
+def _position(r_N) -> np.ndarray:
+    """Positions (m, (..., 3)) at least 1 km from the Earth's centre, where the models hold."""
+    r_N = np.asarray(r_N, dtype=float)
+    if r_N.shape[-1:] != (3,):
+        raise DimensionError(f"r_N must have last dimension 3, got shape {r_N.shape}",
+                             field="r_N")
+    if np.any(np.linalg.norm(r_N, axis=-1) < 1e3):
+        raise SpecError("position (near) the Earth's centre: the field is undefined",
+                        field="r_N")
+    return r_N
 
 
 @dataclass(frozen=True, slots=True)
@@ -40,9 +54,13 @@ class TiltedDipole:
     def _g_ecef_T(self):
         return 1e-9 * np.array([self.g11_nT, self.h11_nT, self.g10_nT])
 
+    @checked
     def field_N(self, r_N, t):
-        """Field (T) in ``N`` at positions ``r_N`` (m, shape (..., 3)) and times ``t`` (s)."""
-        r_N = np.asarray(r_N, dtype=float)
+        """Field (T) in ``N`` at positions ``r_N`` (m, shape (..., 3)) and times ``t`` (s).
+
+        The dipole is singular at the Earth's centre: a position within 1 km of it is a
+        :class:`SpecError`."""
+        r_N = _position(r_N)
         th = self.gmst0_rad + OMEGA_EARTH * np.asarray(t, dtype=float)
         g = self._g_ecef_T()
         c, s = np.cos(th), np.sin(th)
@@ -106,6 +124,7 @@ class IGRFField:
             raise SpecError(f"must be a finite angle (rad), got {self.gmst0_rad!r}",
                             field="gmst0_rad")
 
+    @checked
     def field_N(self, r_N, t):
         """Field (T) in ``N`` at positions ``r_N`` (m, (..., 3)) and times ``t`` (s).
 
@@ -116,17 +135,10 @@ class IGRFField:
         except ImportError as exc:  # pragma: no cover - depends on the environment
             raise ImportError("IGRFField needs the optional package 'ppigrf' "
                               "(pip install ppigrf); TiltedDipole needs nothing") from exc
-        from attopt.errors import DimensionError, SpecError
-        r_N = np.asarray(r_N, dtype=float)
+        r_N = _position(r_N)
         t = np.asarray(t, dtype=float)
-        if r_N.shape[-1:] != (3,):
-            raise DimensionError(f"r_N must have last dimension 3, got shape {r_N.shape}",
-                                 field="r_N")
         if not (np.all(np.isfinite(r_N)) and np.all(np.isfinite(t))):
             raise SpecError("positions and times must be finite", field="r_N")
-        if np.any(np.linalg.norm(r_N, axis=-1) < 1e3):
-            raise SpecError("position (near) the Earth's centre: the field is undefined",
-                            field="r_N")
         th = self.gmst0_rad + OMEGA_EARTH * t
         c, s = np.cos(th), np.sin(th)
         x = c * r_N[..., 0] + s * r_N[..., 1]          # ECEF = Rz(-theta) r_N

@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 
 from attopt.errors import SpecError
+from attopt.validate import checked
 
 MU_EARTH = 3.986004418e14   # m^3/s^2
 R_EARTH = 6378137.0         # m, equatorial radius
@@ -57,6 +58,7 @@ class KeplerOrbit:
                             f"(equatorial radius {R_EARTH:.0f} m)", field="a_m")
 
     @classmethod
+    @checked
     def circular(cls, altitude_m: float, i_rad: float = 0.0, raan_rad: float = 0.0,
                  u0_rad: float = 0.0) -> "KeplerOrbit":
         """Circular Earth orbit at ``altitude_m`` above the equatorial radius."""
@@ -82,6 +84,7 @@ class KeplerOrbit:
             [sO * cw + cO * sw * ci, -sO * sw + cO * cw * ci, -cO * si],
             [sw * si, cw * si, ci]])
 
+    @checked
     def state(self, t):
         """Position (m) and velocity (m/s) in ``N`` at times ``t`` (s); shapes (..., 3)."""
         t = np.asarray(t, dtype=float)

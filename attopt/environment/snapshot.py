@@ -25,6 +25,7 @@ from attopt.environment.magnetic_field import TiltedDipole
 from attopt.environment.orbit import KeplerOrbit
 from attopt.environment.sun import JD_J2000, EclipseModel, SunModel
 from attopt.errors import DimensionError, NonFiniteError, SpecError
+from attopt.validate import checked
 
 __all__ = ["EnvironmentSnapshot", "Environment"]
 
@@ -74,6 +75,7 @@ class EnvironmentSnapshot:
         object.__setattr__(self, "illumination", readonly(ill))
 
     @classmethod
+    @checked
     def from_vectors(cls, t, r_N, sun_N, B_N=(0.0, 0.0, 3e-5), v_N=(0.0, 0.0, 0.0),
                      illumination=1.0) -> "EnvironmentSnapshot":
         """Build a snapshot from given vectors (``sun_N`` is normalised here)."""
@@ -153,6 +155,7 @@ class Environment:
             raise SpecError("sun must be a SunModel", field="sun")
 
     @classmethod
+    @checked
     def from_epoch(cls, orbit: KeplerOrbit, epoch_jd: float = JD_J2000,
                    eclipse: EclipseModel | str = EclipseModel.CONICAL,
                    igrf: bool = False) -> "Environment":
@@ -173,6 +176,7 @@ class Environment:
             fld = TiltedDipole(gmst0_rad=gmst0)
         return cls(orbit=orbit, field=fld, sun=sun)
 
+    @checked
     def at(self, t) -> EnvironmentSnapshot:
         """Snapshot at mission time(s) ``t`` (s, scalar or shape (n,))."""
         t = np.asarray(t, dtype=float)

@@ -20,6 +20,7 @@ from importlib import resources
 import numpy as np
 
 from attopt.errors import DimensionError, SpecError
+from attopt.validate import checked
 
 SYNTHETIC_SEED = 20261213
 SYNTHETIC_FILE = "synthetic_stars.csv"
@@ -28,6 +29,7 @@ __all__ = ["StarCatalogue", "synthetic_catalogue", "radec_to_unit", "unit_to_rad
            "SYNTHETIC_SEED", "load_default_catalogue"]
 
 
+@checked
 def radec_to_unit(ra_rad, dec_rad) -> np.ndarray:
     """Unit vectors in ``N`` (..., 3) of right ascension / declination (rad)."""
     ra = np.asarray(ra_rad, dtype=float)
@@ -35,6 +37,7 @@ def radec_to_unit(ra_rad, dec_rad) -> np.ndarray:
     return np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], -1)
 
 
+@checked(nonzero=('u_N',))
 def unit_to_radec(u_N):
     """Right ascension in [0, 2 pi) and declination in [-pi/2, pi/2] (rad) of vectors in ``N``."""
     u = np.asarray(u_N, dtype=float)
@@ -82,8 +85,12 @@ class StarCatalogue:
         return int(self.ids.size)
 
     @classmethod
+    @checked
     def from_radec(cls, ids, ra_rad, dec_rad, vmag) -> "StarCatalogue":
         """Catalogue from right ascension and declination (rad) and magnitudes."""
+        if np.shape(ra_rad) != np.shape(dec_rad):
+            raise DimensionError(f"ra_rad {np.shape(ra_rad)} and dec_rad {np.shape(dec_rad)} "
+                                 "must have the same shape")
         return cls(ids=ids, unit_N=radec_to_unit(ra_rad, dec_rad), vmag=vmag)
 
     @classmethod
@@ -101,11 +108,13 @@ class StarCatalogue:
             for i, a, d, m in zip(self.ids, np.rad2deg(ra), np.rad2deg(dec), self.vmag):
                 fh.write(f"{i},{a:.7f},{d:.7f},{m:.3f}\n")
 
+    @checked(allow_inf=('mag_limit',))
     def brighter_than(self, mag_limit: float) -> "StarCatalogue":
         """Sub-catalogue of stars with ``vmag <= mag_limit``."""
         k = self.vmag <= mag_limit
         return StarCatalogue(ids=self.ids[k], unit_N=self.unit_N[k], vmag=self.vmag[k])
 
+    @checked(nonzero=('axis_N',), allow_inf=('mag_limit',), within={'half_angle_rad': (0.0, np.pi)})
     def in_cone(self, axis_N, half_angle_rad: float, mag_limit: float = np.inf) -> np.ndarray:
         """Indices of stars within ``half_angle_rad`` of unit ``axis_N`` and ``vmag <= mag_limit``,
         brightest first."""
@@ -117,12 +126,17 @@ class StarCatalogue:
         return k[np.argsort(self.vmag[k], kind="stable")]
 
 
+@checked(positive=('n', 'slope'))
 def synthetic_catalogue(n: int = 5000, seed: int = SYNTHETIC_SEED, mag_min: float = -1.5,
                         mag_max: float = 6.0, slope: float = 0.51) -> StarCatalogue:
     """Synthetic catalogue: ``n`` stars uniform on the sphere, magnitudes in [mag_min, mag_max]
     with cumulative counts ``N(<m) ~ 10**(slope m)``; deterministic in ``seed``."""
-    if n < 1:
-        raise SpecError("need at least one star", field="n")
+    if n != int(n) or not 1 <= n <= 10**7:
+        raise SpecError("need an integer number of stars in [1, 1e7]", field="n")
+    if not mag_min <= mag_max:
+        raise SpecError(f"mag_min ({mag_min}) must not exceed mag_max ({mag_max})",
+                        field="mag_min")
+    n = int(n)
     rng = np.random.default_rng(seed)
     z = rng.uniform(-1, 1, n)
     ra = rng.uniform(0, 2 * np.pi, n)

@@ -14,6 +14,7 @@ The shadow function of the conical model is the one of Montenbruck & Gill, *Sate
 """
 from __future__ import annotations
 
+import calendar
 from dataclasses import dataclass
 from enum import Enum
 
@@ -21,6 +22,7 @@ import numpy as np
 
 from attopt.environment.orbit import R_EARTH
 from attopt.errors import DimensionError, SpecError
+from attopt.validate import checked
 
 AU_M = 149_597_870_700.0      # m, astronomical unit (IAU 2012)
 R_SUN = 6.957e8               # m, nominal solar radius (IAU 2015)
@@ -31,21 +33,24 @@ __all__ = ["AU_M", "R_SUN", "JD_J2000", "julian_date", "sun_position_N", "sun_di
            "EclipseModel", "shadow_fraction", "SunModel"]
 
 
+@checked(within={'hour': (0, 24), 'minute': (0, 60), 'second': (0, 61)})
 def julian_date(year: int, month: int, day: int, hour: int = 0, minute: int = 0,
                 second: float = 0.0) -> float:
     """Julian date (days) of a Gregorian calendar date and time of day (UTC, valid 1900-2100).
 
     Vallado Algorithm 14. ``julian_date(2000, 1, 1, 12) == 2451545.0``.
     """
-    if not (1 <= month <= 12 and 1 <= day <= 31):
-        raise SpecError(f"invalid calendar date {year}-{month}-{day}", field="date")
     if not 1900 <= year <= 2100:
         raise SpecError(f"year {year} outside 1900-2100", field="year")
+    if any(v != int(v) for v in (year, month, day)) or not (
+            1 <= month <= 12 and 1 <= day <= calendar.monthrange(int(year), int(month))[1]):
+        raise SpecError(f"invalid calendar date {year}-{month}-{day}", field="date")
     jd = (367 * year - int(7 * (year + int((month + 9) / 12)) / 4) + int(275 * month / 9)
           + day + 1721013.5)
     return float(jd + (hour + minute / 60.0 + second / 3600.0) / 24.0)
 
 
+@checked
 def sun_position_N(jd) -> np.ndarray:
     """Geocentric position of the Sun in ``N`` (m) at Julian date(s) ``jd``; shape (..., 3).
 
@@ -63,6 +68,7 @@ def sun_position_N(jd) -> np.ndarray:
         [np.cos(lam), np.cos(eps) * np.sin(lam), np.sin(eps) * np.sin(lam)], -1)
 
 
+@checked
 def sun_direction_N(jd, r_N=None) -> np.ndarray:
     """Unit vector towards the Sun in ``N`` at Julian date(s) ``jd``.
 
@@ -83,6 +89,7 @@ class EclipseModel(str, Enum):
     CONICAL = "conical"
 
 
+@checked(positive=('r_body_m',))
 def shadow_fraction(r_N, r_sun_N, model: EclipseModel | str = EclipseModel.CONICAL,
                     r_body_m: float = R_EARTH) -> np.ndarray:
     """Fraction of the solar disc visible from ``r_N`` (1 = full Sun, 0 = umbra).
@@ -163,18 +170,22 @@ class SunModel:
             raise SpecError(f"must be one of {[m.value for m in EclipseModel]}, got "
                             f"{self.eclipse!r}", field="eclipse") from None
 
+    @checked
     def jd(self, t):
         """Julian date (days) at mission time ``t`` (s)."""
         return self.epoch_jd + np.asarray(t, dtype=float) / SECONDS_PER_DAY
 
+    @checked
     def position_N(self, t):
         """Geocentric Sun position in ``N`` (m) at mission time ``t`` (s)."""
         return sun_position_N(self.jd(t))
 
+    @checked
     def direction_N(self, t, r_N=None):
         """Unit vector to the Sun in ``N`` at ``t`` (s), from the spacecraft at ``r_N`` if given."""
         return sun_direction_N(self.jd(t), r_N)
 
+    @checked
     def illumination(self, t, r_N):
         """Illuminated fraction of the solar disc seen from ``r_N`` (m, ``N``) at ``t`` (s)."""
         return shadow_fraction(r_N, self.position_N(t), self.eclipse)
