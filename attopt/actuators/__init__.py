@@ -10,6 +10,10 @@ wheels          reaction / momentum wheels (presets, torque-speed curve, frictio
 cmg             single-gimbal CMGs (pyramid, Jacobian, singularity, envelope, steering laws)
 magnetorquers   coils, m x B along the orbit, the notes' laws, B-dot, momentum dumping
 thrusters       torque/force matrices, generalized inverse, PWM/PWPF, spinning-spacecraft firing
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), section
+"Actuators for spacecraft attitude control" (pp. 39-); see docs/references.md.
 """
 import enum
 

@@ -15,6 +15,10 @@ torque along its normal), ``16 sin^2(beta) cos^4(beta)`` for the pyramid at ``de
 
 Pyramid preset (course notes, "Control moment gyroscopes"): pyramid axis along body x, skew
 angle ``beta``, columns exactly the notes' ``h_CMG`` and ``B`` matrices.
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), section
+"Control moment gyroscopes" (p. 48); see docs/references.md.
 """
 from __future__ import annotations
 

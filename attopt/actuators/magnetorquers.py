@@ -19,6 +19,10 @@ Control laws (course notes, "Magnetic actuators"), all numpy, for a commanded to
   the magnetorquers asked for ``-T sign(h)``) and :func:`dumping_proportional_law`
   (``T_des = -k h_B``; the wheels absorb exactly the magnetic torque, so the body is not
   disturbed and ``|h_B|`` never grows: ``d|h_B|^2/dt = -2 k |h_perp|^2``).
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), section
+"Magnetic actuators" (p. 53); see docs/references.md.
 """
 from __future__ import annotations
 

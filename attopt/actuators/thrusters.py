@@ -12,6 +12,11 @@ Generalized inverse (course notes, "Attitude thruster configurations"): with the
 ``F = R^* T + gamma w``, ``gamma = max_i (-(R^* T)_i / w_i)`` is the smallest shift that makes
 every thrust non-negative (one thruster ends at zero). The notes print the ratio without the
 minus sign; with it, ``F >= 0`` as the notes require.
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), sections
+"Thrusters for attitude control", "Use of thruster on spinning satellites" and "Attitude
+Thruster configurations" (pp. 39-41); see docs/references.md.
 """
 from __future__ import annotations
 

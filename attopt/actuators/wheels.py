@@ -22,6 +22,10 @@ Motor torque-speed characteristic (course notes, "saturation speed"): the torque
 saturation speed ``Omega_sat``; braking is always available up to ``tau_max``. Written as the
 linear (hence optimiser-friendly) constraint ``-k Omega_sat <= tau + k Omega <= k Omega_sat``
 with ``k = tau_max / (Omega_sat - Omega_knee)``, together with ``|tau| <= tau_max``.
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), section
+"Inertia and reaction wheels" (p. 42); see docs/references.md.
 """
 from __future__ import annotations
 

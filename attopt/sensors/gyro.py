@@ -19,6 +19,10 @@ each output is the average rate over the interval::
 
 Sensor frame ``S``: the three input axes; ``omega_S = A_SB_true omega_B``; the output is
 reported in ``B`` with the nominal mounting.
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), section
+"Gyroscopes" (pp. 27-31); see docs/references.md.
 """
 from __future__ import annotations
 

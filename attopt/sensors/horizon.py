@@ -21,6 +21,10 @@ axis follows from the spherical triangle of the notes::
     cos(rho) = cos(gamma) cos(eta) + sin(gamma) sin(eta) cos(Omega / 2)
 
 and the nadir azimuth is the chord's mid-phase.
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), section
+"Horizon sensors (Earth sensors)" (p. 13); see docs/references.md.
 """
 from __future__ import annotations
 

@@ -12,6 +12,10 @@ Measurement model (in ``S``, tesla)::
 and the output is reported in ``B`` with the nominal mounting, ``value = A_SB^T B_S``. The
 measurement is invalid when any axis saturates or the field is below ``min_field_T`` (direction
 undefined).
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), section
+"Magnetic field sensor" (p. 17); see docs/references.md.
 """
 from __future__ import annotations
 

@@ -19,6 +19,10 @@ slit 1 about the spin axis, ``eps`` in-plane rotation of slit 1 about its line o
 The simulated sensor (:class:`TwoSlitSpinSunSensor`) finds the pulse instants from the slit
 geometry itself (with the true mounting errors), then converts ``tau`` with the simple formula
 and the nominal ``theta``, as on board.
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), section "Use
+of Sun presence sensors on board simple spin satellites" (p. 10); see docs/references.md.
 """
 from __future__ import annotations
 

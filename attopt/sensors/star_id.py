@@ -13,6 +13,10 @@ correct the attitude (Wahba's problem, solved by :mod:`attopt.estimation.wahba`'
 associations the solution disowns -- residual above the second-pass radius and three times the
 median -- are dropped and the problem re-solved), and all stars are matched again with that
 attitude in a smaller radius.
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), section "Star
+sensors" (p. 21); see docs/references.md.
 """
 from __future__ import annotations
 

@@ -23,6 +23,10 @@ Two outputs:
 Validity: the Sun more than ``sun_exclusion_rad`` from the boresight, the Earth's limb more than
 ``earth_exclusion_rad`` from it, the body rate below ``max_rate_rad_s``, and at least
 ``min_stars`` catalogue stars brighter than ``mag_limit`` in the field of view.
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), section "Star
+sensors" (p. 21); see docs/references.md.
 """
 from __future__ import annotations
 

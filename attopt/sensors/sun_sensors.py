@@ -11,6 +11,11 @@ All outputs are scaled by the environment's illumination fraction (penumbra dims
 every measurement is invalid (value NaN, ``valid`` False) when the Sun is outside the sensor's
 field of view, when a required cell is not lit, or when the illumination is below
 ``min_illumination``.
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), sections "Sun
+sensors", "Sun presence sensors" and "Analog and digital Sun sensors" (pp. 1-9); see
+docs/references.md.
 """
 from __future__ import annotations
 

@@ -31,6 +31,11 @@ direction kept)::
     >>> r = alloc.allocate([0.3, 0.0, 0.0])   # max x torque is 4 * 0.1 / sqrt(3) = 0.2309
     >>> r.feasible, round(r.scale, 4), r.angle_rad < 1e-9
     (False, 0.7698, True)
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), sections
+"Inertia and reaction wheels" (p. 42), "Control moment gyroscopes" (p. 48), "Magnetic actuators"
+(p. 53); see docs/references.md.
 """
 from attopt.mpc.allocation.cmg import CMGAllocator
 from attopt.mpc.allocation.core import QPAllocator

@@ -9,6 +9,10 @@ cross-product law ``m = B x T / |B|^2``. With wheels the set is fully actuated (
 and a z wheel this is the notes' hybrid law, exactly, while ``B_z != 0``).
 
 Default effort weights ``1 / limit^2``: every actuator's effort counts relative to its range.
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), section
+"Magnetic actuators" (p. 53); see docs/references.md.
 """
 from __future__ import annotations
 

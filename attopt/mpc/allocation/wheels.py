@@ -10,6 +10,10 @@ Limits per call: the motor torque limit, the torque-speed characteristic at the 
 speeds, and (with ``dt_s``) the momentum limit over the next step
 ``-h_max <= h_w + tau_w dt <= h_max``; the resulting interval always contains 0 (the allocator
 never forces a wheel to brake; that is momentum management's job).
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), section
+"Inertia and reaction wheels" (p. 42); see docs/references.md.
 """
 from __future__ import annotations
 
