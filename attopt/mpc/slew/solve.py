@@ -51,7 +51,7 @@ _log = logging.getLogger(__name__)  # progress: stage, multi-start k of n, refin
 _OPTIMAL = "Solve_Succeeded"
 _OK = (_OPTIMAL, "Solved_To_Acceptable_Level")
 COARSE_INTERVALS = 20
-MULTISTART_MAX_ITER = 300
+MULTISTART_MAX_ITER = 150
 _MARGIN_FLOOR = {"keep": 1e-4}  # rad, extra tightening of a violated cone beyond 1.5 x  # a guess that needs more than this is not worth finishing
 
 
@@ -154,6 +154,18 @@ class _Context:
         return (*res, nlp)
 
     def verify(self, t_nodes, X, U, samples=12):
+        """:func:`verify_trajectory` of this problem; the last result is reused when asked
+        again for the same trajectory (the re-integration is the costly part)."""
+        key = (samples, np.asarray(t_nodes).tobytes(), np.asarray(X).tobytes(),
+               np.asarray(U).tobytes())
+        cached = getattr(self, "_last_verification", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        ver = self._verify(t_nodes, X, U, samples)
+        self._last_verification = (key, ver)
+        return ver
+
+    def _verify(self, t_nodes, X, U, samples):
         return verify_trajectory(self.problem, self.plant, t_nodes, X, U, q_f=self.q_f,
                                  tolerance=self.problem.solver.verify_tolerance, samples=samples)
 
