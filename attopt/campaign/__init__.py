@@ -11,7 +11,8 @@ needs neither dask nor pandas (the runner and the table import them when used).
 """
 from attopt.campaign.engine import RunRecord, RunStatus, execute, reproduce, run_one
 from attopt.campaign.results import CampaignResult
-from attopt.campaign.spec import Campaign, Draw, campaign_from_dict, load_campaign
+from attopt.campaign.spec import (Campaign, Draw, campaign_from_dict, load_campaign,
+                                  scenario_of_run)
 
 __all__ = ["Campaign", "Draw", "load_campaign", "campaign_from_dict", "execute", "run_one",
-           "reproduce", "RunRecord", "RunStatus", "CampaignResult"]
+           "reproduce", "scenario_of_run", "RunRecord", "RunStatus", "CampaignResult"]

@@ -246,9 +246,14 @@ class Dispersion:
                 raise SpecError("the nominal inertia is not a physical one (symmetric, positive "
                                 "definite, triangle inequality)", field=f)
         elif isinstance(m, S.FailureModel):
-            if m.items is not None and not isinstance(value, list):
-                raise SpecError(f"failure with items writes the list of failed items; the "
-                                f"nominal value is {value!r}, not a list", field=f)
+            if (m.items is not None or m.append is not None) and not isinstance(value, list):
+                raise SpecError(f"failure with items or append writes a list; the nominal "
+                                f"value is {value!r}, not a list (write e.g. 'faults: []' in "
+                                "the nominal file)", field=f)
+            if m.items is not None and m.append is None and not all(
+                    isinstance(v, int) and not isinstance(v, bool) for v in value):
+                raise SpecError("failure with items fills a list of indices; the nominal list "
+                                "holds other things", field=f)
             if m.onset_field is not None:
                 op = parse_path(m.onset_field, field=f"{f}.onset_field")
                 ov = get_path(doc, op, field=f"{f}.onset_field")
@@ -316,11 +321,29 @@ class Dispersion:
     def _fail(self, doc, value, rng):
         m, f, parts = self.model, self.field, self.parts
         out = {}
+        if m.append is not None:
+            items = m.items if m.items is not None else [None]
+            hit = rng.uniform(0.0, 1.0, len(items)) < m.probability
+            onsets = (rng.uniform(m.onset_low_s, m.onset_high_s, len(items))
+                      if m.onset_low_s is not None else [None] * len(items))
+            new = list(value)
+            for it, h, t in zip(items, hit, onsets):
+                tag = "" if it is None else f"[{it}]"
+                if h:
+                    entry = dict(m.append)
+                    if it is not None:
+                        entry[m.item_key] = it
+                    if t is not None:
+                        entry[m.onset_key] = float(t)
+                    new.append(entry)
+                out[f".failed{tag}"] = float(h)
+                if t is not None:
+                    out[f".onset_s{tag}"] = float(t) if h else float("nan")
+            set_path(doc, parts, new, field=f, copy_doc=False)
+            return out
         if m.items is not None:
             hit = rng.uniform(0.0, 1.0, len(m.items)) < m.probability
-            failed = sorted(set(value) | {it for it, h in zip(m.items, hit) if h}) \
-                if all(isinstance(v, int) for v in value) else [it for it, h in
-                                                                 zip(m.items, hit) if h]
+            failed = sorted(set(value) | {it for it, h in zip(m.items, hit) if h})
             set_path(doc, parts, failed, field=f, copy_doc=False)
             out.update({f".failed[{it}]": float(h) for it, h in zip(m.items, hit)})
             any_hit = bool(np.any(hit))

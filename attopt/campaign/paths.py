@@ -93,11 +93,13 @@ def get_path(doc, parts, *, field: str | None = None):
     return node
 
 
-def set_path(doc, parts, value, *, field: str | None = None, copy_doc: bool = True):
+def set_path(doc, parts, value, *, field: str | None = None, copy_doc: bool = True,
+             create: bool = False):
     """A copy of ``doc`` (deep, unless ``copy_doc`` is False) with ``value`` at ``parts``; the
-    path must exist."""
+    path must exist (with ``create``, its last key may be new in an existing mapping)."""
     out = copy.deepcopy(doc) if copy_doc else doc
     parent = get_path(out, parts[:-1], field=field or format_path(parts))
-    _step(parent, parts[-1], parts[:-1], field or format_path(parts))
+    if not (create and isinstance(parent, dict) and isinstance(parts[-1], str)):
+        _step(parent, parts[-1], parts[:-1], field or format_path(parts))
     parent[parts[-1]] = value
     return out

@@ -24,8 +24,13 @@ Kinds and their figures (units in the names):
     ``within_3sigma_fraction`` (worst axis); histories ``att_err_arcsec`` (norm) and
     ``sigma3_arcsec`` (3 x RSS filter sigma).
 ``simulate``
-    The closed-loop simulator (:mod:`attopt.simulation`), when it is installed; its run's
-    summary figures and error history.
+    :func:`attopt.simulation.run.simulate` on the drawn closed-loop scenario:
+    ``pointing_err_{rms,max}_deg`` (after ``settle_s``), ``pointing_err_final_deg``,
+    ``settle_time_s`` (to the scenario's pointing requirement; NaN if it never settles),
+    ``rate_{final,max}_deg_s``, ``est_err_{rms,max}_deg``, ``wheel_momentum_max_Nms``,
+    ``effort_integral_sq`` (sum over inputs of the integral of u^2), ``fallbacks`` (all
+    controllers), ``fault_events`` (entries of the run's fault log); histories
+    ``pointing_err_deg`` and ``est_err_deg``.
 """
 from __future__ import annotations
 
@@ -196,26 +201,63 @@ def _estimate(campaign, draw, source):
 # ---- closed loop ---------------------------------------------------------------------------
 
 def simulation_loader():
-    """The closed-loop scenario loader ``f(doc, source)`` of :mod:`attopt.simulation`, or a
-    SpecError when that package is not available."""
+    """The closed-loop scenario loader ``f(doc, source)`` (a document with a ``controller``
+    section; an estimation scenario is refused), or a SpecError when :mod:`attopt.simulation`
+    is not available."""
     try:
-        from attopt.simulation import scenario_from_dict  # noqa: F401
+        from attopt.scenario.loader import any_scenario_from_dict
+        from attopt.simulation.build import SimulationScenario
     except ImportError as err:
         raise SpecError(f"kind: simulate needs attopt.simulation, which cannot be imported "
                         f"({err})", field="kind") from None
-    return scenario_from_dict
+
+    def load(doc, source):
+        sc = any_scenario_from_dict(doc, source)
+        if not isinstance(sc, SimulationScenario):
+            raise SpecError("the nominal file is an estimation scenario (no 'controller' "
+                            "section); use kind: estimate", field="kind")
+        return sc
+    return load
+
+
+def _get(d, *keys):
+    for k in keys:
+        if not isinstance(d, dict) or d.get(k) is None:
+            return math.nan
+        d = d[k]
+    return float(d)
 
 
 def _simulate(campaign, draw, source):
-    import attopt.simulation as sim
+    from attopt.simulation.run import simulate, summarise
     sc = simulation_loader()(draw.document, source)
-    run = sim.run(sc)
-    figures = {k: float(v) for k, v in run.figures().items()}
+    run = simulate(sc)
+    s = summarise(run)
+    pe, est = s["pointing_error"], s["estimation_error"]
+    figures = {"pointing_err_rms_deg": _get(pe, "after_settle", "rms_deg"),
+               "pointing_err_max_deg": _get(pe, "after_settle", "max_deg"),
+               "pointing_err_final_deg": _get(pe, "final_deg"),
+               "settle_time_s": _get(pe, "settle_time_s"),
+               "rate_final_deg_s": _get(s, "rate", "final_deg_s"),
+               "rate_max_deg_s": _get(s, "rate", "max_deg_s"),
+               "est_err_rms_deg": _get(est, "after_settle", "rms_deg"),
+               "est_err_max_deg": _get(est, "after_settle", "max_deg")}
+    if "wheel_momentum" in s:
+        figures["wheel_momentum_max_Nms"] = float(max(s["wheel_momentum"]["max_abs_Nms"]))
+    effort = sum(sum(a["integral_sq"]) for a in s["actuator_effort"].values())
+    figures["effort_integral_sq"] = float(effort)
+    fb = s["counters"].get("fallbacks", 0)
+    figures["fallbacks"] = float(sum(fb.values()) if isinstance(fb, dict) else fb)
+    figures["fault_events"] = float(len(s["faults"]))
     hist = None
     if campaign.output.histories:
-        h = run.error_history()
-        t = h.pop("t_s")
-        hist = _resample(t, h, campaign.output.history_points)
+        cols = {"pointing_err_deg": np.asarray(run.err_point_rad) * RAD2DEG}
+        e = np.asarray(run.err_est_rad)
+        if np.any(np.isfinite(e) & (e != 0)):
+            cols["est_err_deg"] = e * RAD2DEG
+        cols = {k: v for k, v in cols.items() if np.all(np.isfinite(v))}
+        if cols:
+            hist = _resample(run.t_s, cols, campaign.output.history_points)
     return Outcome(figures, hist)
 
 

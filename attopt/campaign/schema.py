@@ -177,31 +177,48 @@ class InertiaModel(_Dist):
 
 
 class FailureModel(StrictModel):
-    """Bernoulli failure with ``probability`` per candidate. ``items``: candidate indices (the
-    field becomes the list of the failed ones, e.g. ``actuators[0].failed``); ``set_to``: the
-    field takes this value when failed. ``onset_low_s``/``onset_high_s``: a uniform random onset
-    time, written to ``onset_field`` (a dotted path of the nominal file)."""
+    """Bernoulli failure with ``probability`` per candidate, three ways to write it:
+
+    * ``items`` alone: the field (a list, e.g. ``actuators[0].failed``) gets the failed items;
+    * ``set_to``: the field takes this value when failed (onset time, if any, written to
+      ``onset_field``, a dotted path of the nominal file);
+    * ``append``: a mapping appended to the field (a list, e.g. a closed-loop scenario's
+      ``faults``) per failure; with ``items`` one Bernoulli per item, written under
+      ``item_key``; the onset time under ``onset_key``.
+
+    ``onset_low_s``/``onset_high_s``: a uniform random onset time (s)."""
 
     type: Literal["failure"]
     probability: Annotated[float, Field(ge=0, le=1)]
     items: Optional[List[int]] = None
     set_to: Optional[Annotated[Any, Field(json_schema_extra={"magnitude": (0.0, 1e300)})]] = None
+    append: Optional[Annotated[Dict[str, Any],
+                               Field(json_schema_extra={"magnitude": (0.0, 1e300)})]] = None
+    item_key: str = "index"
+    onset_key: str = "time_s"
     onset_low_s: Optional[Annotated[float, Field(ge=0)]] = None
     onset_high_s: Optional[Annotated[float, Field(ge=0)]] = None
     onset_field: Optional[str] = None
 
     @model_validator(mode="after")
     def _check(self):
-        _one_of({"items": self.items, "set_to": self.set_to}, "failure")
+        if self.append is None:
+            _one_of({"items": self.items, "set_to": self.set_to}, "failure")
+        elif self.set_to is not None:
+            raise ValueError("give append or set_to, not both")
         if (self.onset_low_s is None) != (self.onset_high_s is None):
             raise ValueError("a random onset needs both onset_low_s and onset_high_s")
         if self.onset_low_s is not None and self.onset_high_s < self.onset_low_s:
             raise ValueError("onset_high_s must not be below onset_low_s")
-        if (self.onset_low_s is None) != (self.onset_field is None):
+        if self.append is not None:
+            if self.onset_field is not None:
+                raise ValueError("with append the onset goes into the appended mapping "
+                                 "(onset_key), not onset_field")
+        elif (self.onset_low_s is None) != (self.onset_field is None):
             raise ValueError("onset_low_s/onset_high_s and onset_field go together (the onset "
                              "time is written to onset_field)")
         if self.items is not None and self.onset_field is not None and len(self.items) != 1:
-            raise ValueError("a random onset goes with one candidate item or with set_to")
+            raise ValueError("a random onset goes with one candidate item, set_to or append")
         if self.items is not None and len(set(self.items)) != len(self.items):
             raise ValueError("items must be distinct")
         return self

@@ -29,7 +29,7 @@ from attopt.errors import SpecError
 from attopt.problem.yaml_io import read_yaml
 
 __all__ = ["Campaign", "Draw", "load_campaign", "campaign_from_dict", "run_seed_sequence",
-           "NOISE_STREAM"]
+           "NOISE_STREAM", "scenario_of_run"]
 
 NOISE_STREAM = stream_key("<run noise seed>")
 """Stream number of a run's own noise seed (not a path: it cannot collide with a dispersion's
@@ -184,7 +184,7 @@ def campaign_from_dict(data, source: str = "<dict>", *, base_dir=None,
         f = f"overrides.{path}"
         parts = parse_path(path, field=f)
         try:
-            doc = set_path(doc, parts, copy.deepcopy(value), field=f)
+            doc = set_path(doc, parts, copy.deepcopy(value), field=f, create=True)
         except SpecError as err:
             raise err.located(source=source) from None
     disp = []
@@ -226,3 +226,24 @@ def load_campaign(path) -> Campaign:
     """Read and validate a campaign file (YAML) and the nominal file it names."""
     path = Path(path)
     return campaign_from_dict(read_yaml(path), str(path))
+
+
+def scenario_of_run(campaign_path, index, *, nominal=None):
+    """The validated nominal-kind object (SlewProblem, Scenario or SimulationScenario) of run
+    ``index`` of the campaign file ``campaign_path``, bit-identical to the campaign's run; for
+    ``attopt simulate NOMINAL --campaign FILE --run I``. ``nominal``, when given, must be the
+    campaign's nominal file (SpecError on ``--campaign`` otherwise)."""
+    if campaign_path is None or index is None:
+        raise SpecError("--campaign and --run go together", field="--campaign" if
+                        campaign_path is None else "--run")
+    c = load_campaign(campaign_path)
+    if nominal is not None:
+        try:
+            same = Path(nominal).resolve().samefile(Path(c.nominal_source).resolve())
+        except OSError:
+            same = False
+        if not same:
+            raise SpecError(f"the campaign's nominal file is {c.nominal_source!r}, not "
+                            f"{str(nominal)!r}", field="--campaign")
+    draw = c.draw(index)
+    return validate_nominal(c.kind, draw.document, f"{c.source} run {draw.index}")
