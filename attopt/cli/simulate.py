@@ -32,6 +32,9 @@ def register(sub):
     add_output_options(p, default_help="results/<sanitised scenario name>")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--campaign", help="campaign YAML whose nominal is FILE: fly its run --run I "
+                                      "(bit-identical to the campaign's run)")
+    p.add_argument("--run", type=int, help="run index of --campaign")
     p.set_defaults(func=run)
 
 
@@ -46,7 +49,11 @@ def run(args) -> int:
     """Run the command; returns the exit code (see the module docstring)."""
     from attopt.simulation.build import SimulationScenario
     from attopt.simulation.run import save_run, simulate
-    sc = SimulationScenario.from_yaml(args.file)      # all validation first
+    if args.campaign is not None or args.run is not None:   # one run of a campaign
+        from attopt.campaign import scenario_of_run
+        sc = scenario_of_run(args.campaign, args.run, nominal=args.file)
+    else:
+        sc = SimulationScenario.from_yaml(args.file)      # all validation first
     out = output_dir(args, sc.name)                   # then --out, before the run
     progress = _tty() and not getattr(args, "quiet", False)
     r = simulate(sc, progress=progress)
