@@ -1,0 +1,557 @@
+/* nmpc.c -- RTI step of attopt.mpc.nmpc in C99 (see nmpc.h and attopt/mpc/nmpc/rti.py).
+ * Static storage only; every loop bounded by the problem sizes or the QP iteration cap.
+ *
+ * Condensing exploits the structure of G_k: its columns of du_j, j >= k, are zero, so node k
+ * only touches the first NX + k NU columns (plus the constant column).  The sums are the same
+ * as in rti.py up to the order of the floating-point additions. */
+#include "nmpc.h"
+
+#include <string.h>
+
+#include "aqp.h"
+
+#define NU_T (NMPC_N * NMPC_NU)          /* dU entries */
+#define NCOL (NMPC_NX + NU_T + 1)        /* columns of G_k: [dx0, dU, 1] */
+#define CC (NCOL - 1)                    /* the constant column */
+#define NROWS_FULL (NMPC_N * (NMPC_NH + NMPC_NC + NMPC_NS))
+#define BIG AT_LIT(1e30)
+
+/* linearisation (col-major matrices as CasADi writes them) */
+static at_real s_A[NMPC_N][NMPC_NX * NMPC_NX];
+static at_real s_B[NMPC_N][NMPC_NX * NMPC_NU];
+static at_real s_d[NMPC_N][NMPC_NX];
+/* condensed QP */
+static at_real s_G[2][NMPC_NX * NCOL];
+static at_real s_M[NMPC_NR * NCOL];
+static at_real s_QUU[NU_T * NU_T];
+static at_real s_QUX[NU_T * NMPC_NX];
+static at_real s_QUc[NU_T];
+static at_real s_H[NMPC_NV * NMPC_NV];
+static at_real s_g0[NMPC_NV];
+static at_real s_Gx[NMPC_NV * NMPC_NX];
+static at_real s_L[NMPC_NROW1 * NMPC_NV];
+static at_real s_E[NMPC_NROW1 * NMPC_NX];
+static at_real s_lb0[NMPC_NROW1], s_ub0[NMPC_NROW1];
+static at_real s_lbv[NMPC_NV], s_ubv[NMPC_NV];
+static at_real s_dmax, s_viol;
+/* feedback */
+static at_real s_g[NMPC_NV], s_lbA[NMPC_NROW1], s_ubA[NMPC_NROW1], s_v[NMPC_NV];
+static at_real s_work[AQP_WORK_SIZE(NMPC_NV, 0, NMPC_NROW1)];
+static int s_iwork[AQP_IWORK_SIZE(NMPC_NV, 0, NMPC_NROW1)];
+
+static at_real amax(at_real a, at_real b) { return a > b ? a : b; }
+static at_real clip(at_real v, at_real lo, at_real up) { return v < lo ? lo : (v > up ? up : v); }
+
+static int finite_n(const at_real *v, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i)
+        if (!AT_ISFINITE(v[i])) return 0;
+    return 1;
+}
+
+/* M = R G + [0 .. 0, rr] over the first w columns and the constant one (R col-major nr x NX),
+ * then Q_U* += M' M for the dU columns < w */
+static void cost_rows(const at_real *R, const at_real *rr, const at_real *G, int w)
+{
+    int i, j, c, a, b;
+    for (i = 0; i < NMPC_NR; ++i) {
+        at_real *Mi = s_M + i * NCOL;
+        for (c = 0; c < w; ++c) Mi[c] = AT_LIT(0.0);
+        Mi[CC] = AT_LIT(0.0);
+        for (j = 0; j < NMPC_NX; ++j) {
+            const at_real rij = R[i + j * NMPC_NR];
+            const at_real *Gj = G + j * NCOL;
+            if (rij == AT_LIT(0.0)) continue;
+            for (c = 0; c < w; ++c) Mi[c] += rij * Gj[c];
+            Mi[CC] += rij * Gj[CC];
+        }
+        Mi[CC] += rr[i];
+    }
+    for (a = NMPC_NX; a < w; ++a) {
+        const int ia = a - NMPC_NX;
+        for (b = 0; b < NMPC_NX; ++b) {
+            at_real acc = AT_LIT(0.0);
+            for (i = 0; i < NMPC_NR; ++i) acc += s_M[i * NCOL + a] * s_M[i * NCOL + b];
+            s_QUX[ia * NMPC_NX + b] += acc;
+        }
+        for (b = NMPC_NX; b <= a; ++b) {
+            at_real acc = AT_LIT(0.0);
+            for (i = 0; i < NMPC_NR; ++i) acc += s_M[i * NCOL + a] * s_M[i * NCOL + b];
+            s_QUU[ia * NU_T + (b - NMPC_NX)] += acc;
+        }
+        {
+            at_real acc = AT_LIT(0.0);
+            for (i = 0; i < NMPC_NR; ++i) acc += s_M[i * NCOL + a] * s_M[i * NCOL + CC];
+            s_QUc[ia] += acc;
+        }
+    }
+}
+
+/* one general row: K = D G + extra (D col-major nd x NX, row i), written as the QP row of
+ * kept index ri: L (dU part and slack part), E (dx0 part), constant lval; returns lval */
+static at_real write_row(int ri, const at_real *D, int nd, int i, const at_real *G, int w)
+{
+    int j, c;
+    at_real lval = AT_LIT(0.0);
+    at_real *Lr = ri >= 0 ? s_L + ri * NMPC_NV : 0;
+    at_real *Er = ri >= 0 ? s_E + ri * NMPC_NX : 0;
+    if (Lr != 0) {
+        for (c = 0; c < NMPC_NV; ++c) Lr[c] = AT_LIT(0.0);
+        for (c = 0; c < NMPC_NX; ++c) Er[c] = AT_LIT(0.0);
+    }
+    for (j = 0; j < NMPC_NX; ++j) {
+        const at_real dij = D[i + j * nd];
+        const at_real *Gj = G + j * NCOL;
+        if (dij == AT_LIT(0.0)) continue;
+        if (Lr != 0) {
+            for (c = 0; c < NMPC_NX; ++c) Er[c] += dij * Gj[c];
+            for (c = NMPC_NX; c < w; ++c) Lr[c - NMPC_NX] += dij * Gj[c];
+        }
+        lval += dij * Gj[CC];
+    }
+    return lval;
+}
+
+int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
+{
+    static at_real r[NMPC_NR1], Rx[NMPC_NR1 * NMPC_NX], ru[NMPC_NU], Ru[NMPC_NU * NMPC_NU];
+    static at_real h[NMPC_NH1], Hx[NMPC_NH1 * NMPC_NX], Hu[NMPC_NH1 * NMPC_NU];
+    static at_real re[NMPC_NR1], Rex[NMPC_NR1 * NMPC_NX], c[NMPC_NC1], Cx[NMPC_NC1 * NMPC_NX];
+    static at_real cs[NMPC_NS1], CSx[NMPC_NS1 * NMPC_NX];
+    int k, i, j, col, cur = 0, ok = 1;
+    memset(s_G[0], 0, sizeof s_G[0]);
+    for (i = 0; i < NMPC_NX; ++i) s_G[0][i * NCOL + i] = AT_LIT(1.0);
+    memset(s_QUU, 0, sizeof s_QUU);
+    memset(s_QUX, 0, sizeof s_QUX);
+    memset(s_QUc, 0, sizeof s_QUc);
+    memset(s_H, 0, sizeof s_H);
+    memset(s_g0, 0, sizeof s_g0);
+    memset(s_Gx, 0, sizeof s_Gx);
+    s_dmax = AT_LIT(0.0);
+    s_viol = AT_LIT(0.0);
+    for (k = 0; k < NMPC_N; ++k) {
+        const int w = NMPC_NX + k * NMPC_NU;       /* active columns of G_k */
+        const at_real *Gk = s_G[cur];
+        at_real *Gn = s_G[1 - cur];
+        const at_real *xk = Xbar + k * NMPC_NX, *uk = Ubar + k * NMPC_NU;
+        if (nmpc_eval_stage(xk, uk, P + k * NMPC_NP, Xbar + (k + 1) * NMPC_NX, s_A[k], s_B[k],
+                            s_d[k], r, Rx, ru, Ru, h, Hx, Hu) != 0)
+            ok = 0;
+        ok &= finite_n(s_A[k], NMPC_NX * NMPC_NX) & finite_n(s_B[k], NMPC_NX * NMPC_NU) &
+              finite_n(s_d[k], NMPC_NX);
+        for (i = 0; i < NMPC_NX; ++i) s_dmax = amax(s_dmax, AT_FABS(s_d[k][i]));
+        for (i = 0; i < NMPC_NU; ++i) {
+            const at_real lbu = nmpc_u_lo[i] - uk[i], ubu = nmpc_u_up[i] - uk[i];
+            s_viol = amax(s_viol, amax(-ubu, lbu));
+            s_lbv[k * NMPC_NU + i] = lbu;
+            s_ubv[k * NMPC_NU + i] = ubu;
+        }
+        if (k >= 1) cost_rows(Rx, r, Gk, w);
+        /* 2 Ru'Ru and 2 Ru'ru into the dU block of stage k (Ru col-major NU x NU) */
+        for (i = 0; i < NMPC_NU; ++i) {
+            at_real acc2 = AT_LIT(0.0);
+            for (j = 0; j < NMPC_NU; ++j) {
+                at_real acc = AT_LIT(0.0);
+                int l;
+                for (l = 0; l < NMPC_NU; ++l) acc += Ru[l + i * NMPC_NU] * Ru[l + j * NMPC_NU];
+                s_H[(k * NMPC_NU + i) * NMPC_NV + k * NMPC_NU + j] = AT_LIT(2.0) * acc;
+            }
+            for (j = 0; j < NMPC_NU; ++j) acc2 += Ru[j + i * NMPC_NU] * ru[j];
+            s_g0[k * NMPC_NU + i] = AT_LIT(2.0) * acc2;
+        }
+        /* stage rows L_h,k = Hx G_k + [0, E_k(Hu), h] */
+        for (i = 0; i < NMPC_NH; ++i) {
+            const int full = k * NMPC_NH + i, ri = nmpc_row_index[full];
+            at_real lval = write_row(ri, Hx, NMPC_NH, i, Gk, w) + h[i];
+            if (ri >= 0) {
+                for (j = 0; j < NMPC_NU; ++j)
+                    s_L[ri * NMPC_NV + k * NMPC_NU + j] += Hu[i + j * NMPC_NH];
+                s_lb0[ri] = nmpc_row_lo[full] - lval;
+                s_ub0[ri] = nmpc_row_up[full] - lval;
+            }
+            s_viol = amax(s_viol, amax(nmpc_row_lo[full] - lval, lval - nmpc_row_up[full]));
+        }
+        /* G_{k+1} = A_k G_k + [0, E_k(B_k), d_k] */
+        for (i = 0; i < NMPC_NX; ++i) {
+            at_real *Gi = Gn + i * NCOL;
+            for (col = 0; col < w; ++col) Gi[col] = AT_LIT(0.0);
+            Gi[CC] = AT_LIT(0.0);
+            for (j = 0; j < NMPC_NX; ++j) {
+                const at_real aij = s_A[k][i + j * NMPC_NX];
+                const at_real *Gj = Gk + j * NCOL;
+                if (aij == AT_LIT(0.0)) continue;
+                for (col = 0; col < w; ++col) Gi[col] += aij * Gj[col];
+                Gi[CC] += aij * Gj[CC];
+            }
+            for (j = 0; j < NMPC_NU; ++j) Gi[w + j] = s_B[k][i + j * NMPC_NX];
+            Gi[CC] += s_d[k][i];
+        }
+        cur = 1 - cur;
+        /* node k + 1: constraints and (at N) the terminal cost */
+        if (nmpc_eval_node(Xbar + (k + 1) * NMPC_NX, P + (k + 1) * NMPC_NP, re, Rex, c, Cx, cs,
+                           CSx) != 0)
+            ok = 0;
+        for (i = 0; i < NMPC_NC; ++i) {
+            const int full = NMPC_N * NMPC_NH + k * NMPC_NC + i, ri = nmpc_row_index[full];
+            const at_real lval = write_row(ri, Cx, NMPC_NC, i, Gn, w + NMPC_NU) + c[i];
+            if (ri >= 0) {
+                s_lb0[ri] = nmpc_row_lo[full] - lval;
+                s_ub0[ri] = nmpc_row_up[full] - lval;
+            }
+            s_viol = amax(s_viol, amax(nmpc_row_lo[full] - lval, lval - nmpc_row_up[full]));
+        }
+        for (i = 0; i < NMPC_NS; ++i) {
+            const int full = NMPC_N * (NMPC_NH + NMPC_NC) + k * NMPC_NS + i;
+            const int ri = nmpc_row_index[full];
+            const at_real lval = write_row(ri, CSx, NMPC_NS, i, Gn, w + NMPC_NU) + cs[i];
+            if (ri >= 0) {
+                s_L[ri * NMPC_NV + NU_T + k * NMPC_NS + i] = AT_LIT(-1.0);
+                s_lb0[ri] = nmpc_row_lo[full] - lval;
+                s_ub0[ri] = nmpc_row_up[full] - lval;
+            }
+        }
+        if (k + 1 == NMPC_N) cost_rows(Rex, re, Gn, w + NMPC_NU);
+        ok &= finite_n(Gn, NMPC_NX * NCOL);
+    }
+    /* H_U = 2 Q_UU + 2 blkdiag(Ru'Ru), g_U = 2 Q_Uc + 2 Ru'ru, G_U = 2 Q_UX */
+    for (i = 0; i < NU_T; ++i) {
+        for (j = 0; j <= i; ++j) {
+            const at_real q2 = AT_LIT(2.0) * s_QUU[i * NU_T + j];
+            s_H[i * NMPC_NV + j] += q2;
+            if (j != i) s_H[j * NMPC_NV + i] += q2;
+        }
+        s_g0[i] += AT_LIT(2.0) * s_QUc[i];
+        for (j = 0; j < NMPC_NX; ++j) s_Gx[i * NMPC_NX + j] = AT_LIT(2.0) * s_QUX[i * NMPC_NX + j];
+    }
+    for (i = NU_T; i < NMPC_NV; ++i) {
+        s_H[i * NMPC_NV + i] = AT_LIT(2.0) * NMPC_EPS;
+        s_g0[i] = NMPC_RHO;
+        s_lbv[i] = AT_LIT(0.0);
+        s_ubv[i] = BIG;
+    }
+    ok &= finite_n(s_H, NMPC_NV * NMPC_NV) & finite_n(s_g0, NMPC_NV) &
+          finite_n(s_L, NMPC_NROW * NMPC_NV);
+    return ok ? 0 : NMPC_NONFINITE;
+}
+
+int nmpc_feedback(const at_real dx0[NMPC_NX], at_real *dX, at_real *dU, at_real *s,
+                  at_real *kkt, int *qp_iterations)
+{
+    aqp_problem P;
+    aqp_settings set = aqp_default_settings(NMPC_NV, NMPC_NROW);
+    aqp_info info;
+    int i, j, k, status;
+    at_real res = AT_LIT(0.0);
+    for (i = 0; i < NMPC_NV; ++i) {
+        at_real acc = s_g0[i];
+        for (j = 0; j < NMPC_NX; ++j) acc += s_Gx[i * NMPC_NX + j] * dx0[j];
+        s_g[i] = acc;
+    }
+    for (i = 0; i < NMPC_NROW; ++i) {
+        at_real acc = AT_LIT(0.0);
+        for (j = 0; j < NMPC_NX; ++j) acc += s_E[i * NMPC_NX + j] * dx0[j];
+        s_lbA[i] = s_lb0[i] - acc;
+        s_ubA[i] = s_ub0[i] - acc;
+    }
+    P.n = NMPC_NV;
+    P.meq = 0;
+    P.m = NMPC_NROW;
+    P.H = s_H;
+    P.g = s_g;
+    P.Aeq = 0;
+    P.beq = 0;
+    P.lbx = s_lbv;
+    P.ubx = s_ubv;
+    P.A = NMPC_NROW > 0 ? s_L : 0;
+    P.lbA = NMPC_NROW > 0 ? s_lbA : 0;
+    P.ubA = NMPC_NROW > 0 ? s_ubA : 0;
+    set.max_iter = NMPC_QP_MAX_ITER;
+    status = aqp_solve(&P, &set, s_v, s_work, s_iwork, &info);
+    if (qp_iterations != 0) *qp_iterations = info.iterations;
+    /* dX_0 = dx0, dX_{k+1} = A_k dX_k + B_k du_k + d_k  (= G_{k+1} zeta) */
+    for (i = 0; i < NMPC_NX; ++i) dX[i] = dx0[i];
+    for (k = 0; k < NMPC_N; ++k) {
+        const at_real *xk = dX + k * NMPC_NX;
+        at_real *xn = dX + (k + 1) * NMPC_NX;
+        for (i = 0; i < NMPC_NX; ++i) {
+            at_real acc = AT_LIT(0.0);
+            for (j = 0; j < NMPC_NX; ++j) acc += s_A[k][i + j * NMPC_NX] * xk[j];
+            for (j = 0; j < NMPC_NU; ++j) acc += s_B[k][i + j * NMPC_NX] * s_v[k * NMPC_NU + j];
+            xn[i] = acc + s_d[k][i];
+        }
+    }
+    for (i = 0; i < NU_T; ++i) dU[i] = s_v[i];
+    if (s != 0)
+        for (i = 0; i < NMPC_N * NMPC_NS; ++i) s[i] = s_v[NU_T + i];
+    /* KKT residual: max(|H v|, max |d_k|, |dx0|, hard violation at z) */
+    for (i = 0; i < NMPC_NV; ++i) {
+        at_real acc = AT_LIT(0.0);
+        for (j = 0; j < NMPC_NV; ++j) acc += s_H[i * NMPC_NV + j] * s_v[j];
+        res = amax(res, AT_FABS(acc));
+    }
+    res = amax(res, s_dmax);
+    for (i = 0; i < NMPC_NX; ++i) res = amax(res, AT_FABS(dx0[i]));
+    res = amax(res, s_viol);
+    if (kkt != 0) *kkt = res;
+    if (status == AQP_OK && !finite_n(s_v, NMPC_NV)) status = AQP_NONFINITE_OUTPUT;
+    return status;
+}
+
+/* ------------------------------------------------------------------------------------------
+ * full controller step (attopt/mpc/nmpc/controller.py: _rti, _accept, _fail, prepare) */
+static at_real c_Xbar[(NMPC_N + 1) * NMPC_NX], c_Ubar[NMPC_N * NMPC_NU];
+static at_real c_P[(NMPC_N + 1) * NMPC_NP];
+static at_real c_Xplan[(NMPC_N + 1) * NMPC_NX], c_Uplan[NMPC_N * NMPC_NU];
+static at_real c_Xpred[(NMPC_N + 1) * NMPC_NX], c_Upred[NMPC_N * NMPC_NU];
+static at_real c_dX[(NMPC_N + 1) * NMPC_NX], c_dU[NMPC_N * NMPC_NU], c_s[NMPC_NS1 * NMPC_N];
+static at_real c_tplan, c_tnext, c_tdata;
+static int c_have_xbar, c_have_plan, c_have_tnext, c_prepared, c_consecutive;
+static int c_n_steps, c_n_fallbacks, c_n_shifted, c_n_safe, c_n_failures;
+
+void nmpc_reset(void)
+{
+    c_have_xbar = c_have_plan = c_have_tnext = c_prepared = c_consecutive = 0;
+    c_n_steps = c_n_fallbacks = c_n_shifted = c_n_safe = c_n_failures = 0;
+    c_tplan = c_tnext = c_tdata = AT_LIT(0.0);
+}
+
+const at_real *nmpc_x_pred(void) { return c_Xpred; }
+const at_real *nmpc_u_pred(void) { return c_Upred; }
+
+/* Python's round(): nearest integer, ties to even; |v| bounded by the callers */
+static long round_even(at_real v)
+{
+    at_real f, r;
+    long n;
+    if (!(v > AT_LIT(-1e9) && v < AT_LIT(1e9))) return v > 0 ? 1000000000L : -1000000000L;
+    n = (long)v;                     /* toward zero */
+    f = v - (at_real)n;
+    if (f < AT_LIT(0.0)) {
+        f = -f;
+        r = AT_LIT(-1.0);
+    } else {
+        r = AT_LIT(1.0);
+    }
+    if (f > AT_LIT(0.5) || (f == AT_LIT(0.5) && (n % 2) != 0)) n += (long)r;
+    return n;
+}
+
+static void prepare_at(at_real t)
+{
+    int k, i;
+    for (k = 0; k <= NMPC_N; ++k) {
+        at_real *p = c_P + k * NMPC_NP;
+        p[0] = t + NMPC_DT * (at_real)k;
+        for (i = 0; i < NMPC_NX; ++i) p[1 + i] = nmpc_x_ref[i];
+        for (i = 0; i < NMPC_NU; ++i) p[1 + NMPC_NX + i] = nmpc_u_ref[i];
+    }
+    c_prepared = nmpc_prepare(c_Xbar, c_Ubar, c_P) == 0;
+    c_tdata = t;
+}
+
+/* shift a trajectory by j nodes, repeating the last node: dst = [src[j:], src[-1] x j] */
+static void shift_by(at_real *dst, const at_real *src, int nodes, int width, int j)
+{
+    int k;
+    for (k = 0; k < nodes; ++k) {
+        const int from = k + j < nodes ? k + j : nodes - 1;
+        memcpy(dst + k * width, src + from * width, (size_t)width * sizeof(at_real));
+    }
+}
+
+/* rate damping within the input box (attopt/mpc/nmpc/fallback.py):
+ * u = pinv(B_w) (-k omega - f0), scaled uniformly into [u_lo, u_up] */
+static void safe_law(const at_real *x, at_real t, at_real *u)
+{
+    at_real f0[3], Bw[3 * NMPC_NU], G[9], L[9], y[3], z[3], a = AT_LIT(1.0);
+    int i, j, l, ok = 1;
+    for (i = 0; i < NMPC_NU; ++i) u[i] = clip(AT_LIT(0.0), nmpc_u_lo[i], nmpc_u_up[i]);
+    if (nmpc_eval_safe(x, t, f0, Bw) != 0 || !finite_n(f0, 3) || !finite_n(Bw, 3 * NMPC_NU))
+        return;
+    /* pinv(B) = B' (B B')^-1 for B of full row rank (B col-major 3 x NU) */
+    for (i = 0; i < 3; ++i)
+        for (j = 0; j < 3; ++j) {
+            at_real acc = AT_LIT(0.0);
+            for (l = 0; l < NMPC_NU; ++l) acc += Bw[i + 3 * l] * Bw[j + 3 * l];
+            G[i * 3 + j] = acc;
+        }
+    {
+        const at_real tr = G[0] + G[4] + G[8];
+        for (i = 0; i < 3 && ok; ++i)
+            for (j = 0; j <= i; ++j) {
+                at_real v = G[i * 3 + j];
+                for (l = 0; l < j; ++l) v -= L[i * 3 + l] * L[j * 3 + l];
+                if (i == j) {
+                    if (!(v > AT_LIT(1e-18) * tr)) {
+                        ok = 0;
+                        break;
+                    }
+                    L[i * 3 + i] = AT_SQRT(v);
+                } else {
+                    L[i * 3 + j] = v / L[j * 3 + j];
+                }
+            }
+    }
+    if (!ok) return;          /* rank-deficient B_w: the C safe law gives the zero command */
+    for (i = 0; i < 3; ++i) y[i] = -NMPC_FB_GAIN * x[NMPC_IW + i] - f0[i];
+    for (i = 0; i < 3; ++i) {          /* L L' z = y */
+        at_real v = y[i];
+        for (l = 0; l < i; ++l) v -= L[i * 3 + l] * z[l];
+        z[i] = v / L[i * 3 + i];
+    }
+    for (i = 2; i >= 0; --i) {
+        at_real v = z[i];
+        for (l = i + 1; l < 3; ++l) v -= L[l * 3 + i] * z[l];
+        z[i] = v / L[i * 3 + i];
+    }
+    for (l = 0; l < NMPC_NU; ++l) {
+        at_real acc = AT_LIT(0.0);
+        for (i = 0; i < 3; ++i) acc += Bw[i + 3 * l] * z[i];
+        u[l] = acc;
+    }
+    for (l = 0; l < NMPC_NU; ++l) {
+        at_real ratio = AT_INF;
+        if (u[l] > AT_LIT(0.0)) ratio = nmpc_u_up[l] / u[l];
+        else if (u[l] < AT_LIT(0.0)) ratio = nmpc_u_lo[l] / u[l];
+        if (ratio < a) a = ratio;
+    }
+    if (a < AT_LIT(0.0)) a = AT_LIT(0.0);
+    for (l = 0; l < NMPC_NU; ++l) {
+        const at_real v = clip(a * u[l], nmpc_u_lo[l], nmpc_u_up[l]);
+        u[l] = AT_ISFINITE(v) ? v : AT_LIT(0.0);
+    }
+}
+
+static int fail(at_real t, const at_real *x, int status, at_real *u, nmpc_output *out)
+{
+    int j = -1, k, i;
+    c_n_failures += 1;
+    c_n_fallbacks += 1;
+    if (c_have_plan && c_consecutive < NMPC_FB_MAX_SHIFTED) {
+        const long jj = round_even((t - c_tplan) / NMPC_DT);
+        if (jj >= 0 && jj < NMPC_N) j = (int)jj;
+    }
+    if (j >= 0) {
+        for (i = 0; i < NMPC_NU; ++i)
+            u[i] = clip(c_Uplan[j * NMPC_NU + i], nmpc_u_lo[i], nmpc_u_up[i]);
+        shift_by(c_Xpred, c_Xplan, NMPC_N + 1, NMPC_NX, j);
+        shift_by(c_Upred, c_Uplan, NMPC_N, NMPC_NU, j);
+        out->fallback = NMPC_FALLBACK_SHIFTED_PLAN;
+        c_n_shifted += 1;
+        shift_by(c_Xbar, c_Xpred, NMPC_N + 1, NMPC_NX, 1);
+        shift_by(c_Ubar, c_Upred, NMPC_N, NMPC_NU, 1);
+    } else {
+        safe_law(x, t, u);
+        for (k = 0; k <= NMPC_N; ++k) memcpy(c_Xpred + k * NMPC_NX, x, sizeof(at_real) * NMPC_NX);
+        for (k = 0; k < NMPC_N; ++k) memcpy(c_Upred + k * NMPC_NU, u, sizeof(at_real) * NMPC_NU);
+        out->fallback = NMPC_FALLBACK_SAFE_LAW;
+        c_n_safe += 1;
+        memcpy(c_Xbar, c_Xpred, sizeof c_Xbar);
+        memcpy(c_Ubar, c_Upred, sizeof c_Ubar);
+    }
+    c_consecutive += 1;
+    c_have_xbar = 1;
+    c_tnext = t + NMPC_DT;
+    c_have_tnext = 1;
+    c_prepared = 0;
+    out->status = status;
+    return status;
+}
+
+static void counters(nmpc_output *out)
+{
+    out->n_steps = c_n_steps;
+    out->n_fallbacks = c_n_fallbacks;
+    out->n_shifted = c_n_shifted;
+    out->n_safe = c_n_safe;
+    out->n_failures = c_n_failures;
+}
+
+int nmpc_step(at_real t, const at_real x_in[NMPC_NX], at_real u[NMPC_NU], nmpc_output *out)
+{
+    at_real x[NMPC_NX], dx0[NMPC_NX], nq = AT_LIT(0.0), dot = AT_LIT(0.0);
+    int i, k, qs, rc;
+    out->status = NMPC_SOLVED;
+    out->fallback = NMPC_FALLBACK_NONE;
+    out->qp_status = 0;
+    out->qp_iterations = 0;
+    out->kkt = AT_INF;
+    for (i = 0; i < NMPC_NU; ++i) u[i] = clip(AT_LIT(0.0), nmpc_u_lo[i], nmpc_u_up[i]);
+    /* input validation (the Python NMPC raises; here: error status, zero command, state kept) */
+    if (!finite_n(x_in, NMPC_NX) || !AT_ISFINITE(t)) {
+        out->status = NMPC_BAD_STATE;
+        counters(out);
+        return out->status;
+    }
+    for (i = 0; i < 4; ++i) nq += x_in[NMPC_IQ + i] * x_in[NMPC_IQ + i];
+    nq = AT_SQRT(nq);
+    if (!(AT_FABS(nq - AT_LIT(1.0)) <= NMPC_QUAT_TOL)) {
+        out->status = NMPC_BAD_STATE;
+        counters(out);
+        return out->status;
+    }
+    for (i = 0; i < NMPC_NX; ++i) x[i] = x_in[i];
+    for (i = 0; i < 4; ++i) x[NMPC_IQ + i] /= nq;
+    c_n_steps += 1;
+    if (!c_have_xbar) {      /* first step: xbar_k = x0, ubar_k = clip(u_ref) */
+        for (k = 0; k <= NMPC_N; ++k) memcpy(c_Xbar + k * NMPC_NX, x, sizeof x);
+        for (k = 0; k < NMPC_N; ++k)
+            for (i = 0; i < NMPC_NU; ++i)
+                c_Ubar[k * NMPC_NU + i] = clip(nmpc_u_ref[i], nmpc_u_lo[i], nmpc_u_up[i]);
+        c_have_xbar = 1;
+    }
+    {
+        const at_real tol = AT_LIT(1e-9) * (AT_FABS(t) > AT_LIT(1.0) ? AT_FABS(t) : AT_LIT(1.0));
+        if (!c_prepared || AT_FABS(c_tdata - t) > tol) {
+            if (c_prepared && c_have_plan) {  /* feedback at an unexpected time: re-shift */
+                long j = round_even((t - c_tplan) / NMPC_DT);
+                if (j < 0) j = 0;
+                if (j > NMPC_N) j = NMPC_N;
+                shift_by(c_Xbar, c_Xplan, NMPC_N + 1, NMPC_NX, (int)j);
+                shift_by(c_Ubar, c_Uplan, NMPC_N, NMPC_NU, (int)j);
+            }
+            c_tnext = t;
+            c_have_tnext = 1;
+            prepare_at(t);
+        }
+    }
+    if (!c_prepared) {
+        rc = fail(t, x, NMPC_NONFINITE, u, out);
+    } else {
+        for (i = 0; i < 4; ++i) dot += x[NMPC_IQ + i] * c_Xbar[NMPC_IQ + i];
+        if (dot < AT_LIT(0.0))
+            for (i = 0; i < 4; ++i) x[NMPC_IQ + i] = -x[NMPC_IQ + i];
+        for (i = 0; i < NMPC_NX; ++i) dx0[i] = x[i] - c_Xbar[i];
+        qs = nmpc_feedback(dx0, c_dX, c_dU, NMPC_NS > 0 ? c_s : 0, &out->kkt,
+                           &out->qp_iterations);
+        out->qp_status = qs;
+        if (qs != AQP_OK) {
+            rc = fail(t, x, NMPC_QP_FAILED, u, out);
+        } else {
+            for (i = 0; i < (NMPC_N + 1) * NMPC_NX; ++i) c_Xpred[i] = c_Xbar[i] + c_dX[i];
+            for (i = 0; i < NMPC_N * NMPC_NU; ++i) c_Upred[i] = c_Ubar[i] + c_dU[i];
+            if (!finite_n(c_Xpred, (NMPC_N + 1) * NMPC_NX) ||
+                !finite_n(c_Upred, NMPC_N * NMPC_NU)) {
+                rc = fail(t, x, NMPC_NONFINITE, u, out);
+            } else {    /* accept: apply clip(U_0), keep the plan, shift for the next step */
+                for (i = 0; i < NMPC_NU; ++i) u[i] = clip(c_Upred[i], nmpc_u_lo[i], nmpc_u_up[i]);
+                memcpy(c_Xplan, c_Xpred, sizeof c_Xplan);
+                memcpy(c_Uplan, c_Upred, sizeof c_Uplan);
+                c_tplan = t;
+                c_have_plan = 1;
+                c_consecutive = 0;
+                shift_by(c_Xbar, c_Xpred, NMPC_N + 1, NMPC_NX, 1);
+                shift_by(c_Ubar, c_Upred, NMPC_N, NMPC_NU, 1);
+                c_tnext = t + NMPC_DT;
+                c_have_tnext = 1;
+                c_prepared = 0;
+                rc = NMPC_SOLVED;
+            }
+        }
+    }
+    /* preparation for the next step (the RTI's prepare(), after the feedback) */
+    if (c_have_tnext && c_have_xbar) prepare_at(c_tnext);
+    counters(out);
+    return rc;
+}
