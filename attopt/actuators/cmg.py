@@ -31,6 +31,7 @@ from attopt.actuators._validate import (directions, make_part, per_actuator, rea
                                         spec_equal, unit_columns)
 from attopt.dynamics.plant import ActuatorPart, Block, PathConstraint
 from attopt.errors import DimensionError, NonFiniteError, SpecError
+from attopt.validate import checked
 
 __all__ = ["CMGArraySpec", "cmg_part", "steer_pinv", "steer_sr", "steer_null_motion",
            "PYRAMID_SKEW_RAD"]
@@ -130,32 +131,38 @@ class CMGArraySpec:
             raise NonFiniteError("gimbal angles are not finite")
         return d
 
+    @checked
     def momentum_columns(self, delta) -> np.ndarray:
         """Individual momenta ``h_i(delta)`` as columns (3 x n, N m s, B)."""
         d = self._delta(delta)
         return self.rotor_momentum_Nms * (self.spin_axes_B * np.cos(d)
                                           + self.transverse_axes_B * np.sin(d))
 
+    @checked
     def momentum(self, delta) -> np.ndarray:
         """Array momentum ``h_B = sum h_i(delta)`` (N m s, B)."""
         return self.momentum_columns(delta).sum(axis=1)
 
+    @checked
     def jacobian(self, delta) -> np.ndarray:
         """``B(delta) = dh_B/d delta`` (3 x n, N m s / rad)."""
         d = self._delta(delta)
         return self.rotor_momentum_Nms * (-self.spin_axes_B * np.sin(d)
                                           + self.transverse_axes_B * np.cos(d))
 
+    @checked
     def singularity_measure(self, delta) -> float:
         """``det(B^ B^T)``, ``B^ = B / H_ref`` (dimensionless, 0 when singular)."""
         Bh = self.jacobian(delta) / self.h_ref
         return float(np.linalg.det(Bh @ Bh.T))
 
+    @checked
     def singular_direction(self, delta) -> np.ndarray:
         """Unit vector (B) of the direction with the least torque capability at ``delta``."""
         U, _, _ = np.linalg.svd(self.jacobian(delta))
         return U[:, -1]
 
+    @checked(nonzero=('directions_B',))
     def momentum_envelope(self, directions_B) -> np.ndarray:
         """Support function of the momentum envelope (N m s): the largest component of the
         array momentum along unit direction(s) ``u``, ``max_delta u . h_B(delta)``.
@@ -172,6 +179,7 @@ class CMGArraySpec:
         c = u @ self.gimbal_axes_B
         return np.sqrt(np.clip(1.0 - c**2, 0.0, None)) @ self.rotor_momentum_Nms
 
+    @checked(nonzero=('normal_B',))
     def saturation_gimbal_angles(self, normal_B) -> np.ndarray:
         """Gimbal angles (rad, n) putting every rotor momentum along the projection of the unit
         vector ``n`` on its gimbal plane: ``delta_i = atan2(t_i . n, s_i . n)``.
@@ -208,6 +216,7 @@ def _hdot(hdot_B):
     return h
 
 
+@checked
 def steer_pinv(spec: CMGArraySpec, delta, hdot_B) -> np.ndarray:
     """Moore-Penrose steering ``delta_dot = B^T (B B^T)^-1 hdot`` (rad/s).
 
@@ -218,6 +227,7 @@ def steer_pinv(spec: CMGArraySpec, delta, hdot_B) -> np.ndarray:
     return np.linalg.pinv(spec.jacobian(delta)) @ _hdot(hdot_B)
 
 
+@checked(nonneg=('lambda0', 'mu'))
 def steer_sr(spec: CMGArraySpec, delta, hdot_B, lambda0: float = 0.01, mu: float = 10.0
              ) -> np.ndarray:
     """Singularity-robust inverse ``delta_dot = B^T (B B^T + lambda H_ref^2 I)^-1 hdot``.
@@ -241,6 +251,7 @@ def _measure_gradient(spec, delta, step=1e-6):
     return g
 
 
+@checked
 def steer_null_motion(spec: CMGArraySpec, delta, hdot_B, gain: float = 1.0) -> np.ndarray:
     """Pseudo-inverse plus null motion ``delta_dot = B^+ hdot + k (I - B^+ B) grad m``.
 
@@ -255,6 +266,7 @@ def steer_null_motion(spec: CMGArraySpec, delta, hdot_B, gain: float = 1.0) -> n
 
 
 # ---------------------------------------------------------------------- symbolic part
+@checked(positive=('min_singularity',), nonfinite_out=True)  # inf bounds = unbounded
 def cmg_part(spec: CMGArraySpec, min_singularity: float | None = None, name: str = "cmg"
              ) -> ActuatorPart:
     """The :class:`ActuatorPart` of a CMG array.

@@ -39,6 +39,7 @@ from attopt.dynamics.symbolic import quat_to_dcm_expr
 from attopt.environment.magnetic_field import TiltedDipole
 from attopt.environment.orbit import KeplerOrbit
 from attopt.errors import DimensionError, InfeasibleError, NonFiniteError, SpecError
+from attopt.validate import checked
 
 __all__ = ["MagnetorquerSpec", "magnetorquer_part", "cross_product_law", "two_axis_law",
            "hybrid_law", "bdot_law", "bdot_bang_bang", "dumping_sign_law",
@@ -78,14 +79,17 @@ class MagnetorquerSpec:
         """Number of coils."""
         return self.axes_B.shape[1]
 
+    @checked
     def dipole_B(self, d) -> np.ndarray:
         """Spacecraft dipole ``m_B = C d`` (A m^2, B) for coil dipoles ``d`` (..., k)."""
         return np.asarray(d, dtype=float) @ self.axes_B.T
 
+    @checked
     def torque_B(self, d, field_B) -> np.ndarray:
         """Torque ``(C d) x B_B`` (N m, B) for coil dipoles ``d`` and field ``B_B`` (T)."""
         return np.cross(self.dipole_B(d), np.asarray(field_B, dtype=float))
 
+    @checked
     def saturate(self, d, *, keep_direction: bool = True) -> np.ndarray:
         """Coil dipoles within the limits: scaled together (default) or clipped per coil."""
         d = np.asarray(d, dtype=float)
@@ -95,6 +99,7 @@ class MagnetorquerSpec:
             return d / np.maximum(r, 1.0)
         return np.clip(d, -lim, lim)
 
+    @checked
     def coil_dipoles(self, m_B) -> np.ndarray:
         """Coil dipoles giving (the reachable part of) a body dipole ``m_B`` (least squares)."""
         return np.asarray(m_B, dtype=float) @ np.linalg.pinv(self.axes_B).T
@@ -110,6 +115,7 @@ class MagnetorquerSpec:
     __hash__ = None
 
 
+@checked
 def field_body(q_BN, t, orbit: KeplerOrbit, field: TiltedDipole = TiltedDipole()) -> np.ndarray:
     """Geomagnetic field in body axes ``A_BN(q) B_N(r_N(t), t)`` (T) along ``orbit``."""
     r_N, _ = orbit.state(t)
@@ -163,6 +169,7 @@ def _vec(v, name):
     return v
 
 
+@checked
 def cross_product_law(torque_cmd_B, field_B) -> np.ndarray:
     """The notes' law ``m = B x M_c / |B|^2`` (A m^2, B); achieved torque = ``M_c`` normal to B."""
     M, B = _vec(torque_cmd_B, "torque_cmd_B"), _vec(field_B, "field_B")
@@ -172,6 +179,7 @@ def cross_product_law(torque_cmd_B, field_B) -> np.ndarray:
     return np.cross(B, M) / b2
 
 
+@checked(within={'unused_axis': (0, 2)}, positive=('tol_T',))
 def two_axis_law(torque_cmd_B, field_B, unused_axis: int = 0, tol_T: float = 1e-12):
     """Two coils, one body axis unused (notes: ``D_x = 0``).
 
@@ -195,6 +203,7 @@ def two_axis_law(torque_cmd_B, field_B, unused_axis: int = 0, tol_T: float = 1e-
     return m, float(m[j] * B[k] - m[k] * B[j])
 
 
+@checked(positive=('tol_T',))
 def hybrid_law(torque_cmd_B, field_B, tol_T: float = 1e-12):
     """x/y magnetorquers + a wheel on +z: the notes' nonsingular allocation.
 
@@ -213,6 +222,7 @@ def hybrid_law(torque_cmd_B, field_B, tol_T: float = 1e-12):
     return np.array([Dx, Dy, 0.0]), float(-minus_hdot)
 
 
+@checked(nonneg=('gain',))
 def bdot_law(Bdot_B, gain: float, spec: MagnetorquerSpec | None = None) -> np.ndarray:
     """B-dot detumbling ``m = -k dB_B/dt`` (A m^2); with ``spec``, scaled into the limits.
 
@@ -225,6 +235,7 @@ def bdot_law(Bdot_B, gain: float, spec: MagnetorquerSpec | None = None) -> np.nd
     return spec.dipole_B(spec.saturate(spec.coil_dipoles(m)))
 
 
+@checked
 def bdot_bang_bang(Bdot_B, spec: MagnetorquerSpec) -> np.ndarray:
     """Bang-bang B-dot ``d_i = -d_max,i sign(c_i . dB/dt)`` (body dipole, A m^2)."""
     Bd = _vec(Bdot_B, "Bdot_B")
@@ -232,6 +243,7 @@ def bdot_bang_bang(Bdot_B, spec: MagnetorquerSpec) -> np.ndarray:
     return spec.dipole_B(d)
 
 
+@checked(nonneg=('torque_Nm',))
 def dumping_sign_law(h_w, wheel_axes_B, field_B, torque_Nm: float, spec: MagnetorquerSpec):
     """The notes' momentum-dumping law.
 
@@ -255,6 +267,7 @@ def dumping_sign_law(h_w, wheel_axes_B, field_B, torque_Nm: float, spec: Magneto
     return m, tau_w, net
 
 
+@checked(nonneg=('gain_per_s',))
 def dumping_proportional_law(h_w, wheel_axes_B, field_B, gain_per_s: float,
                              spec: MagnetorquerSpec):
     """Proportional momentum dumping ``T_des = -k A h_w`` with the wheels absorbing it.

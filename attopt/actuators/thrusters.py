@@ -29,6 +29,7 @@ from attopt.actuators._validate import (finite_array, make_part, per_actuator, r
                                         spec_equal, unit_columns)
 from attopt.dynamics.plant import ActuatorPart, Block
 from attopt.errors import DimensionError, NonFiniteError, SpecError
+from attopt.validate import checked
 
 __all__ = ["G0", "ThrusterSetSpec", "thruster_part", "generalized_inverse",
            "positive_null_vector", "pwm_on_times", "PWPFModulator", "firing_arc_efficiency",
@@ -37,6 +38,7 @@ __all__ = ["G0", "ThrusterSetSpec", "thruster_part", "generalized_inverse",
 G0 = 9.80665  # m/s^2, standard gravity (defines Isp in seconds)
 
 
+@checked(positive=('tol',))
 def positive_null_vector(R, tol: float = 1e-9) -> np.ndarray | None:
     """A vector ``w > 0`` with ``R w = 0`` (max-normalised), or ``None`` if none exists.
 
@@ -58,6 +60,7 @@ def positive_null_vector(R, tol: float = 1e-9) -> np.ndarray | None:
     return readonly(w)
 
 
+@checked(positive=('w',))
 def generalized_inverse(R, T, w=None) -> np.ndarray:
     """The notes' generalized inverse ``F = R^* T + gamma w`` with ``F >= 0`` (module docstring).
 
@@ -85,8 +88,14 @@ def generalized_inverse(R, T, w=None) -> np.ndarray:
             raise SpecError("the torque matrix has no positive null-space vector: non-negative "
                             "thrusts cannot produce every torque", field="R")
     w = np.asarray(w, dtype=float)
+    if w.shape != (R.shape[1],):
+        raise DimensionError(f"w must have one entry per thruster ({R.shape[1]},), got "
+                             f"{w.shape}", field="w")
     if np.any(w <= 0):
         raise SpecError("null-space vector must be strictly positive", field="w")
+    if np.max(np.abs(R @ w)) > 1e-9 * np.max(np.abs(R)) * np.max(w):
+        raise SpecError("w is not in the null space of R (R w != 0): the thrusts would not "
+                        "reproduce the torque", field="w")
     F0 = np.linalg.pinv(R) @ T
     gamma = float(np.max(-F0 / w))
     F = F0 + gamma * w
@@ -191,10 +200,12 @@ class ThrusterSetSpec:
         """Positive null-space vector of the torque matrix (pure couples), or ``None``."""
         return positive_null_vector(self.torque_matrix)
 
+    @checked
     def generalized_inverse(self, torque_B) -> np.ndarray:
         """The notes' allocation ``F = R^* T + gamma w >= 0`` (N); upper limits not applied."""
         return generalized_inverse(self.torque_matrix, torque_B, self.positive_null_vector())
 
+    @checked(nonneg=('thrust_N',))
     def propellant_rate(self, thrust_N) -> np.ndarray:
         """Propellant mass flow ``sum F_i / (Isp_i g0)`` (kg/s); thrusts shape (..., n)."""
         return np.asarray(thrust_N, dtype=float) @ (1.0 / (self.isp_s * G0))
@@ -237,12 +248,14 @@ def thruster_part(spec: ThrusterSetSpec, name: str = "thrusters") -> ActuatorPar
 
 
 # ---------------------------------------------------------------------- on/off modulation
+@checked(positive=('max_thrust_N', 'period_s'), nonneg=('min_on_time_s',))
 def pwm_on_times(thrust_N, max_thrust_N, period_s: float, min_on_time_s=0.0) -> np.ndarray:
     """Pulse-width modulation: on-time per period (s) delivering the mean thrust ``F``.
 
     ``t_on = F / F_max * period``, clipped to ``[0, period]``; pulses shorter than the minimum
     on-time ``t_min`` (``MIB / F_max``) are rounded to the nearest of 0 and ``t_min`` (the
-    impulse-bit quantisation).
+    impulse-bit quantisation). A minimum on-time longer than the period cannot be delivered
+    within it and is a :class:`SpecError`.
     """
     F = np.asarray(thrust_N, dtype=float)
     if not np.all(np.isfinite(F)):
@@ -254,6 +267,9 @@ def pwm_on_times(thrust_N, max_thrust_N, period_s: float, min_on_time_s=0.0) -> 
     tmin = finite_array(min_on_time_s, "min_on_time_s")
     if np.any(tmin < 0):
         raise SpecError(f"must be >= 0 (s), got {tmin.tolist()}", field="min_on_time_s")
+    if np.any(tmin > period):
+        raise SpecError(f"a minimum on-time {np.max(tmin):g} s longer than the {period:g} s "
+                        "period cannot be delivered", field="min_on_time_s")
     tmin = np.broadcast_to(tmin, F.shape)
     ton = np.clip(F / fmax, 0.0, 1.0) * period
     short = ton < tmin
@@ -293,6 +309,7 @@ class PWPFModulator:
             raise SpecError(f"u_off ({self.u_off}) must be below u_on ({self.u_on})",
                             field="u_off")
 
+    @checked(nonneg=('command',), positive=('dt_s',))
     def simulate(self, command, dt_s: float) -> np.ndarray:
         """On/off sequence (0/1) for a sampled normalised command ``r / F_max`` (>= 0).
 
@@ -316,6 +333,7 @@ class PWPFModulator:
 
 
 # ---------------------------------------------------------------------- spinning spacecraft
+@checked(within={'half_arc_rad': (0.0, np.pi)})
 def firing_arc_efficiency(half_arc_rad):
     """Efficiency ``I_c / (R I_F) = sin(phi) / phi`` of firing over a spin arc ``2 phi``.
 

@@ -40,6 +40,7 @@ from attopt.actuators._validate import (directions, make_part, per_actuator, ran
                                         readonly, scalar, spec_equal, unit_columns)
 from attopt.dynamics.plant import ActuatorPart, Block, PathConstraint
 from attopt.errors import DimensionError, InfeasibleError, SpecError
+from attopt.validate import checked
 
 __all__ = ["WheelArraySpec", "WheelControllability", "wheel_part", "zonotope_radius",
            "PYRAMID_ELEVATION_RAD"]
@@ -187,10 +188,12 @@ class WheelArraySpec:
         """Speed limit ``max_momentum / spin_inertia`` (rad/s)."""
         return readonly(self.max_momentum_Nms / self.spin_inertia_kgm2)
 
+    @checked
     def pinv(self) -> np.ndarray:
         """Moore-Penrose pseudo-inverse ``A^* = A^T (A A^T)^-1`` (n x 3), the notes' allocation."""
         return readonly(np.linalg.pinv(self.axes_B))
 
+    @checked
     def controllability(self) -> WheelControllability:
         """Rank of the spin-axis matrix and the torque directions (in B) it cannot reach."""
         r, null, smin = rank_report(self.axes_B)
@@ -242,6 +245,7 @@ class WheelArraySpec:
                                   field="axes_B")
         return dataclasses.replace(out, require_three_axis=c.three_axis)
 
+    @checked(nonzero=('direction_B',))
     def max_torque_along(self, direction_B) -> np.ndarray:
         """Largest body torque magnitude (N m) the motors can give exactly along unit
         direction(s) ``d`` (B): the largest ``s`` with ``A tau = s d``, ``|tau_i| <= tau_max_i``.
@@ -253,18 +257,21 @@ class WheelArraySpec:
         """
         return zonotope_radius(self.axes_B, self.max_torque_Nm, direction_B)
 
+    @checked(nonzero=('direction_B',))
     def max_momentum_along(self, direction_B) -> np.ndarray:
         """Largest array momentum magnitude (N m s) storable exactly along unit direction(s)
         ``d`` (B): the distance from the origin to the momentum envelope, the boundary of the
         zonotope ``{A h : |h_i| <= h_max_i}``, along ``d`` (:func:`zonotope_radius`)."""
         return zonotope_radius(self.axes_B, self.max_momentum_Nms, direction_B)
 
+    @checked(nonzero=('direction_B',))
     def torque_support(self, direction_B) -> np.ndarray:
         """Support function of the torque zonotope, ``max d . (A tau) = sum_i |d . a_i|
         tau_max_i`` (N m): the largest torque *component* along ``d`` (the torque then generally
         points elsewhere); an upper bound of :meth:`max_torque_along`."""
         return np.abs(directions(direction_B, "direction_B") @ self.axes_B) @ self.max_torque_Nm
 
+    @checked(nonzero=('direction_B',))
     def momentum_support(self, direction_B) -> np.ndarray:
         """Support function of the momentum envelope, ``sum_i |d . a_i| h_max_i`` (N m s): the
         largest momentum component along ``d``; an upper bound of :meth:`max_momentum_along`."""
@@ -272,17 +279,20 @@ class WheelArraySpec:
             self.max_momentum_Nms
 
     # ------------------------------------------------------------------ numeric twin
+    @checked
     def relative_speed(self, h_w, omega_B) -> np.ndarray:
         """Wheel speeds relative to the body ``h_w / I_s - A^T omega_B`` (rad/s)."""
         h_w = np.asarray(h_w, dtype=float)
         return h_w / self.spin_inertia_kgm2 - np.asarray(omega_B, dtype=float) @ self.axes_B
 
+    @checked
     def friction_torque(self, speed_rad_s) -> np.ndarray:
         """Bearing friction on the wheels (N m), smooth form (module docstring)."""
         w = np.asarray(speed_rad_s, dtype=float)
         return -self.viscous_friction_Nms * w - self.coulomb_friction_Nm * np.tanh(
             w / self.coulomb_smoothing_rad_s)
 
+    @checked
     def torque_bounds(self, h_w, omega_B) -> tuple[np.ndarray, np.ndarray]:
         """Motor torque interval ``[lo, hi]`` (N m) available now, per wheel.
 
@@ -297,6 +307,7 @@ class WheelArraySpec:
             lo = np.maximum(lo, np.minimum(-k * (self.saturation_speed_rad_s + w), 0.0))
         return lo, hi
 
+    @checked
     def saturate(self, tau_cmd, h_w, omega_B) -> np.ndarray:
         """Commanded motor torques clipped to :meth:`torque_bounds` (what the motors deliver)."""
         lo, hi = self.torque_bounds(h_w, omega_B)
@@ -324,6 +335,7 @@ class WheelArraySpec:
     __hash__ = None
 
 
+@checked(nonneg=('limits',), nonzero=('direction_B',))
 def zonotope_radius(M, limits, direction_B) -> np.ndarray:
     """Largest ``s >= 0`` with ``M u = s d``, ``|u_i| <= limits_i``, for unit direction(s) ``d``.
 
