@@ -3,7 +3,8 @@
 100,000 problems, each 2 to 10 unit-vector pairs, true attitudes uniformly random, noise 1e-3 rad,
 weights 1/sigma^2, fixed seed. Prints, per solver: total time (median over repeats) and
 microseconds per problem, RMS and max error against the truth, max disagreement between the
-solvers; then the `ahrs` package (QUEST, Davenport q-method, TRIAD; the project's `bench` extra)
+solvers; before that the default path side by side with a plain vectorised numpy.linalg.eigh
+q-method on uniform two- and three-vector batches (issue 11 item 7: >= 2x); then the `ahrs` package (QUEST, Davenport q-method, TRIAD; the project's `bench` extra)
 on the two-vector problems of the same batch, side by side with attopt on the same inputs.
 
 Run:  python benchmarks/bench_wahba.py [--n 100000] [--repeats 5] [--subset 2000] [--seed 4]
@@ -48,6 +49,50 @@ def make_batch(n, seed, sigma=1e-3, n_min=2, n_max=10):
     b /= np.linalg.norm(b, axis=-1, keepdims=True)
     w = np.where(np.arange(n_max)[None] < count[:, None], 1.0 / sigma**2, 0.0)
     return q, b, r, w, count
+
+
+def eigh_q_method(b, r, w):
+    """The plain vectorised q-method (the issue-11 yardstick): K from B, numpy.linalg.eigh."""
+    B = np.einsum("kn,kni,knj->kij", w, b, r)
+    S = B + np.swapaxes(B, 1, 2)
+    sig = np.trace(B, axis1=1, axis2=2)
+    z = np.stack([B[:, 1, 2] - B[:, 2, 1], B[:, 2, 0] - B[:, 0, 2], B[:, 0, 1] - B[:, 1, 0]], -1)
+    K = np.empty((len(B), 4, 4))
+    K[:, :3, :3] = S - sig[:, None, None] * np.eye(3)
+    K[:, :3, 3] = K[:, 3, :3] = z
+    K[:, 3, 3] = sig
+    q = np.linalg.eigh(K)[1][:, :, -1]
+    return q * np.sign(q[:, 3:])
+
+
+def versus_eigh(n, seed, repeats):
+    """Default solve_wahba (validation included) against the plain eigh q-method on uniform
+    two- and three-vector batches; interleaved runs, median and min of ``repeats``."""
+    print(f"default path (solve_wahba(b, r, w, on_invalid='flag'): method 'quest', input "
+          f"validation and loss included) vs a plain vectorised numpy.linalg.eigh q-method "
+          f"(no validation), {n} problems, {repeats} interleaved runs each:")
+    print(f"{'vectors':>7} {'eigh med s':>11} {'eigh min s':>11} {'attopt med s':>13} "
+          f"{'attopt min s':>13} {'speed-up med':>13} {'min':>6} {'max |diff| rad':>15} "
+          f"{'target 2x':>9}")
+    out = {}
+    for nv in (2, 3):
+        q, b, r, w, _ = make_batch(n, seed + nv, n_min=nv, n_max=nv)
+        te, ta = [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            qe = eigh_q_method(b, r, w)
+            te.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            sol = solve_wahba(b, r, w, on_invalid="flag")
+            ta.append(time.perf_counter() - t0)
+        me, ma = float(np.median(te)), float(np.median(ta))
+        d = err(qe, sol.q_BN)
+        print(f"{nv:7d} {me:11.3f} {min(te):11.3f} {ma:13.3f} {min(ta):13.3f} {me / ma:13.2f} "
+              f"{min(te) / min(ta):6.2f} {np.nanmax(d):15.2e} "
+              f"{'met' if me / ma >= 2 else 'NOT met':>9}")
+        out[nv] = me / ma
+    print()
+    return out
 
 
 def err(q_ref, q):
@@ -95,6 +140,7 @@ def main(argv=None):
           f" python {platform.python_version()}, numpy {np.__version__}")
     print(f"timing: time.perf_counter, median of {a.repeats} runs of the whole batch "
           "(input validation included)")
+    versus_eigh(a.n, a.seed, a.repeats)
     q, b, r, w, count = make_batch(a.n, a.seed)
     print(f"problems: {a.n}, vectors per problem 2..10 (mean {count.mean():.2f}), noise 1e-3 rad,"
           f" weights 1/sigma^2, seed {a.seed}\n")

@@ -238,7 +238,7 @@ def test_non_unit_vectors():
         solve_wahba(2 * r, r)
     sol = solve_wahba(2 * r, r, normalize=True)
     np.testing.assert_allclose(sol.q_BN, [0, 0, 0, 1], atol=1e-12)
-    with pytest.raises(SpecError, match="NaN or Inf"):
+    with pytest.raises(SpecError, match="zero vector"):
         solve_wahba(np.zeros((3, 3)), r, normalize=True)
 
 

@@ -11,9 +11,15 @@ Solvers (all take ``(batch, n, 3)`` arrays, or ``(n, 3)`` for one problem):
 
 ``svd``          ``A = U diag(1, 1, det U det V) V^T`` from ``B = U S V^T`` (Markley 1988).
 ``q_method``     Davenport: eigenvector of the largest eigenvalue of the 4x4 matrix ``K``.
-``quest``        Shuster: Newton iteration on the characteristic polynomial of ``K`` for
-                 ``lambda_max``, then the quaternion from the adjugate (Rodrigues/Gibbs form),
-                 with the method of sequential rotations near 180 deg.
+``quest``        (default) Shuster's QUEST, made exact where it is ill-conditioned: for two
+                 observations the closed-form optimum (Markley 1999, no eigenvalue iteration,
+                 exact for any weight ratio and separation); otherwise Newton iteration on
+                 the characteristic polynomial of ``K`` for ``lambda_max`` and the quaternion
+                 from the best-conditioned column of ``adj(lambda I - K)`` (Shuster's
+                 Rodrigues form is column 4; picking the largest column generalises the method
+                 of sequential rotations near 180 deg); where the polynomial's slope shows a
+                 near-double root (eigenvalue gap below 1e-3 of ``sum a``), the q-method's
+                 eigen decomposition instead. Tested to 1e-7 rad against a 40-digit optimum.
 ``quest_gibbs``  the notes' Gibbs-vector approximation ``lambda_max ~ sum a_i``:
                  ``g = ((sum a + sigma) I - S)^-1 z`` (exact for noise-free data).
 ``triad``        two vectors; the first is kept exactly, the second only fixes the phase.
@@ -30,7 +36,8 @@ the used vectors are checked; a problem is invalid, with a reason in :class:`Wah
 
 * a used vector or a weight is NaN/Inf (``NONFINITE``), a weight is negative (``BAD_WEIGHT``);
 * a used vector is not of unit norm within ``unit_tol`` (``NOT_UNIT``; pass ``normalize=True``
-  to accept raw vectors such as magnetometer readings);
+  to accept raw vectors such as magnetometer readings, of any finite magnitude), or is the zero
+  vector (``ZERO_VECTOR``, also with ``normalize=True``);
 * fewer than two vectors have positive weight (``TOO_FEW``);
 * the body or reference vectors are (nearly) parallel, so the rotation about their common
   direction is unobservable (``UNOBSERVABLE``: the geometric spread ``observability`` is below
@@ -41,8 +48,15 @@ the used vectors are checked; a problem is invalid, with a reason in :class:`Wah
 
 With ``on_invalid="raise"`` (default) any invalid problem raises :class:`SpecError` naming the
 first one and its reason; with ``on_invalid="flag"`` the solution carries ``valid = False`` and a
-NaN quaternion for those problems (never a plausible but wrong attitude). Shapes that cannot be
-interpreted raise :class:`DimensionError` in both modes.
+NaN quaternion for those problems (never a plausible but wrong attitude) and never raises for a
+per-problem defect, whatever the method: flagged problems are replaced by a harmless dummy
+before any solver sees them. Shapes that cannot be interpreted raise :class:`DimensionError` in
+both modes. Only the weights' ratios matter: they are divided by their per-problem maximum
+first, so weights up to the float maximum (whose sum overflows) or subnormal ones are exact.
+
+Batches are processed in chunks of :data:`CHUNK` problems (temporaries stay in the CPU cache);
+the default path is about 3x faster than a plain vectorised ``numpy.linalg.eigh`` q-method on
+two- and three-vector problems (``benchmarks/bench_wahba.py``).
 
 The attitude accuracy itself is given by :func:`wahba_covariance` (Shuster's QUEST measurement
 model), valid when the weights are ``1/sigma^2``.
@@ -54,7 +68,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from attopt.dynamics.quaternion import dcm_to_quat, quat_conj, quat_mul, quat_positive
+from attopt.dynamics.quaternion import dcm_to_quat, quat_positive
 from attopt.errors import DimensionError, SpecError
 
 __all__ = [
@@ -75,6 +89,7 @@ class WahbaFlag(enum.IntFlag):
     UNOBSERVABLE = 16
     COPLANAR = 32
     NO_CONVERGENCE = 64
+    ZERO_VECTOR = 128
 
     def describe(self) -> str:
         """Human-readable list of the reasons set in this flag."""
@@ -89,6 +104,7 @@ class WahbaFlag(enum.IntFlag):
             WahbaFlag.COPLANAR: "reference vectors do not span 3D (algebraic method needs three "
                                 "independent directions; use TRIAD or a statistical method)",
             WahbaFlag.NO_CONVERGENCE: "QUEST Newton iteration did not converge",
+            WahbaFlag.ZERO_VECTOR: "a used vector is the zero vector (no direction)",
         }
         return "; ".join(t for f, t in text.items() if f in self) or "ok"
 
@@ -109,7 +125,8 @@ class WahbaSolution:
         of body and reference sets); ``sin(theta/2)`` for two vectors ``theta`` apart, 0 when
         all are parallel. Dimensionless.
     loss : ndarray, shape (batch,)
-        Wahba loss ``sum a_i (1 - b_i . A r_i)`` at the solution (units of the weights; with
+        Wahba loss ``sum a_i (1 - b_i . A r_i)``, evaluated as ``1/2 sum a_i |b_i - A r_i|^2``
+        (no cancellation), at the solution (units of the weights; with
         ``a = 1/sigma^2``, ``2 loss`` is approximately chi-square with ``2n - 3`` dof).
     method : str
     """
@@ -128,8 +145,9 @@ class WahbaSolution:
 
 # ----------------------------------------------------------------------------- input handling
 
-def _prepare(b_B, r_N, weights, *, unit_tol, normalize, min_angle_rad):
-    """Validate and broadcast inputs; return arrays and the per-problem flag vector."""
+def _shapes(b_B, r_N, weights, min_angle_rad):
+    """Interpret the shapes: ``(b, r, a, single)`` with ``b``, ``r`` (nb, n, 3) and ``a``
+    (nb, n); :class:`DimensionError` for shapes that cannot be interpreted."""
     b = np.asarray(b_B, dtype=float)
     r = np.asarray(r_N, dtype=float)
     single = b.ndim == 2
@@ -156,100 +174,191 @@ def _prepare(b_B, r_N, weights, *, unit_tol, normalize, min_angle_rad):
     if not np.isfinite(min_angle_rad) or not 0 <= min_angle_rad < np.pi:
         raise SpecError(f"min_angle_rad must be in [0, pi), got {min_angle_rad}",
                         field="min_angle_rad")
+    return b, r, a, single
+
+
+def _prepare(b, r, a, *, unit_tol, normalize, min_angle_rad):
+    """Validate one chunk (arrays from :func:`_shapes`); return sanitised arrays and the
+    per-problem flags.
+
+    Every problem with a flag is replaced, in the returned arrays, by a harmless well-posed
+    dummy (two orthogonal unit vectors, unit weights), so the solver cores never see a defect
+    and cannot raise on one (its answer is discarded: NaN quaternion, ``valid = False``).
+    Weights are returned divided by their per-problem maximum (the attitude depends only on
+    their ratios; this keeps sums finite for weights up to the float maximum) together with
+    that maximum, for the loss in the caller's units."""
+    nb, n = b.shape[:2]
+    if n < 2:  # no vector or one: pad with absent slots (TOO_FEW is flagged below)
+        pad = 2 - n
+        b = np.concatenate([b, np.zeros((nb, pad, 3))], 1)
+        r = np.concatenate([r, np.zeros((nb, pad, 3))], 1)
+        a = np.concatenate([a, np.zeros((nb, pad))], 1)
+        n = 2
     flags = np.zeros(nb, dtype=np.int64)
     a_ok = np.isfinite(a)
     used = a_ok & (a > 0)
+    all_used = bool(used.all())
     if not a_ok.all():
         flags |= np.where(np.any(~a_ok, axis=1), int(WahbaFlag.NONFINITE), 0)
     if (a < 0).any():
         flags |= np.where(np.any(a < 0, axis=1), int(WahbaFlag.BAD_WEIGHT), 0)
-    fill = np.array([1.0, 0.0, 0.0])
-    if not used.all():
+    if not all_used:
         # absent vectors are never read: replace them by a harmless unit vector
         a = np.where(used, a, 0.0)
-        b = np.where(used[..., None], b, fill)
-        r = np.where(used[..., None], r, fill)
-    finite = np.isfinite(b).all(-1) & np.isfinite(r).all(-1)
-    if not finite.all():
+        b = np.where(used[..., None], b, _FILL)
+        r = np.where(used[..., None], r, _FILL)
+    if not (np.isfinite(b).all() and np.isfinite(r).all()):
+        finite = np.isfinite(b).all(-1) & np.isfinite(r).all(-1)
         flags |= np.where(np.any(~finite, axis=1), int(WahbaFlag.NONFINITE), 0)
-        b = np.where(finite[..., None], b, fill)
-        r = np.where(finite[..., None], r, fill)
-    nb2 = np.einsum("kni,kni->kn", b, b)
-    nr2 = np.einsum("kni,kni->kn", r, r)
+        b = np.where(finite[..., None], b, _FILL)
+        r = np.where(finite[..., None], r, _FILL)
     if normalize:
-        zero = (nb2 == 0) | (nr2 == 0)
-        flags |= np.where(np.any(zero & used, axis=1), int(WahbaFlag.NONFINITE), 0)
-        b = b / np.sqrt(np.where(zero, 1.0, nb2))[..., None]
-        r = r / np.sqrt(np.where(zero, 1.0, nr2))[..., None]
+        # scale by the largest component first: no overflow or underflow of |v|^2
+        mb, mr = np.abs(b).max(-1), np.abs(r).max(-1)
+        zb, zr = mb == 0, mr == 0
+        if zb.any() or zr.any():
+            flags |= np.where(np.any((zb | zr) & used, axis=1), int(WahbaFlag.ZERO_VECTOR), 0)
+            b = np.where(zb[..., None], _FILL, b)
+            r = np.where(zr[..., None], _FILL, r)
+            mb, mr = np.where(zb, 1.0, mb), np.where(zr, 1.0, mr)
+        b = b / mb[..., None]
+        r = r / mr[..., None]
+        b = b / np.sqrt(_dot(b, b))[..., None]
+        r = r / np.sqrt(_dot(r, r))[..., None]
     else:
+        nb2, nr2 = _dot(b, b), _dot(r, r)
         # |v|^2 - 1 ~ 2 (|v| - 1): compare squared norms to avoid two square roots
         bad = (np.abs(nb2 - 1) > 2 * unit_tol) | (np.abs(nr2 - 1) > 2 * unit_tol)
         if bad.any():
             flags |= np.where(np.any(bad & used, axis=1), int(WahbaFlag.NOT_UNIT), 0)
+            zero = (nb2 == 0) | (nr2 == 0)
+            flags |= np.where(np.any(zero & used, axis=1), int(WahbaFlag.ZERO_VECTOR), 0)
+            nb2 = np.where(bad, 1.0, nb2)
+            nr2 = np.where(bad, 1.0, nr2)
         if np.abs(nb2 - 1).max(initial=0) > 1e-15 or np.abs(nr2 - 1).max(initial=0) > 1e-15:
             b = b / np.sqrt(nb2)[..., None]
             r = r / np.sqrt(nr2)[..., None]
-    count = used.sum(axis=1)
-    flags |= np.where(count < 2, int(WahbaFlag.TOO_FEW), 0)
-    u = used.astype(float) / np.maximum(count, 1)[:, None]
-    sp = _spread(np.concatenate([b, r]), np.concatenate([u, u]))   # one pass for both sets
-    obs = np.minimum(sp[:nb], sp[nb:])
+    count = np.full(nb, n) if all_used else _rowsum(used.astype(np.int64))
+    if not all_used:
+        flags |= np.where(count < 2, int(WahbaFlag.TOO_FEW), 0)
+    if n == 2 and all_used:  # two vectors: the spread is sin(theta/2) (theta <= 90)
+        obs = np.sqrt(0.5 * np.maximum(0.0, 1.0 - np.abs(_dot(b[:, 0], b[:, 1]))))
+        obs = np.minimum(obs, np.sqrt(0.5 * np.maximum(0.0, 1.0 - np.abs(
+            _dot(r[:, 0], r[:, 1])))))
+    else:
+        u = used / np.maximum(count, 1)[:, None]
+        obs = np.minimum(_spread(b, u), _spread(r, u))
     flags |= np.where((count >= 2) & (obs <= np.sin(min_angle_rad / 2)),
                       int(WahbaFlag.UNOBSERVABLE), 0)
-    return b, r, a, flags, obs, single
+    bad = flags != 0
+    a = np.array(a, dtype=float)  # own copy (may be a broadcast view)
+    if bad.any():
+        b, r = b.copy(), r.copy()
+        b[bad] = _DUMMY_V[:n]
+        r[bad] = _DUMMY_V[:n]
+        a[bad] = _DUMMY_W[:n]
+    amax = _rowmax(a)
+    a /= amax[:, None]
+    return b, r, a, amax, flags, obs
+
+
+_FILL = np.array([1.0, 0.0, 0.0])
+_DUMMY_V = np.vstack([np.eye(3)[:2], np.tile(_FILL, (1000, 1))])
+_DUMMY_W = np.r_[1.0, 1.0, np.zeros(1000)]
+
+
+def _rowsum(p):
+    """``p.sum(1)`` for (nb, n) arrays; explicit column adds for short rows (numpy's reduction
+    over a short inner axis is several times slower)."""
+    n = p.shape[1]
+    if n > 6:
+        return p.sum(1)
+    out = p[:, 0] + p[:, 1] if n >= 2 else p[:, 0].copy()
+    for i in range(2, n):
+        out += p[:, i]
+    return out
+
+
+def _rowmax(p):
+    """``p.max(1)`` for (nb, n) arrays (see :func:`_rowsum`)."""
+    n = p.shape[1]
+    if n > 6:
+        return p.max(1)
+    out = p[:, 0].copy()
+    for i in range(1, n):
+        np.maximum(out, p[:, i], out=out)
+    return out
+
+
+def _dot(u, v):
+    """Dot product over the last axis (length 3), component-wise (faster than einsum)."""
+    return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1] + u[..., 2] * v[..., 2]
 
 
 def _spread(v, u):
     """``sqrt(1 - lambda_max(sum_i u_i v_i v_i^T))`` for unit ``v`` and weights summing to 1."""
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
     ux, uy = u * x, u * y
-    m = np.empty(v.shape[:1] + (3, 3))
-    m[:, 0, 0] = np.sum(ux * x, 1)
-    m[:, 1, 1] = np.sum(uy * y, 1)
-    m[:, 2, 2] = np.sum(u * z * z, 1)
-    m[:, 0, 1] = m[:, 1, 0] = np.sum(ux * y, 1)
-    m[:, 0, 2] = m[:, 2, 0] = np.sum(ux * z, 1)
-    m[:, 1, 2] = m[:, 2, 1] = np.sum(uy * z, 1)
-    return np.sqrt(np.clip(1.0 - _sym3_max_eig(m), 0.0, None))
+    m = (_rowsum(ux * x), _rowsum(uy * y), _rowsum(u * z * z),
+         _rowsum(ux * y), _rowsum(ux * z), _rowsum(uy * z))
+    return np.sqrt(np.clip(1.0 - _sym3_max_eig(*m), 0.0, None))
 
 
-def _sym3_max_eig(m):
-    """Largest eigenvalue of symmetric 3x3 matrices (closed-form trigonometric solution)."""
-    q = np.trace(m, axis1=-2, axis2=-1) / 3
-    p1 = m[..., 0, 1] ** 2 + m[..., 0, 2] ** 2 + m[..., 1, 2] ** 2
-    d0, d1, d2 = m[..., 0, 0] - q, m[..., 1, 1] - q, m[..., 2, 2] - q
+def _sym3_max_eig(m00, m11, m22, m01, m02, m12):
+    """Largest eigenvalue of symmetric 3x3 matrices from their six entries (closed-form
+    trigonometric solution)."""
+    q = (m00 + m11 + m22) / 3
+    p1 = m01 ** 2 + m02 ** 2 + m12 ** 2
+    d0, d1, d2 = m00 - q, m11 - q, m22 - q
     p = np.sqrt((d0 ** 2 + d1 ** 2 + d2 ** 2 + 2 * p1) / 6)
     ps = np.where(p > 0, p, 1.0)
-    det = (d0 * (d1 * d2 - m[..., 1, 2] ** 2) - m[..., 0, 1] * (m[..., 0, 1] * d2
-           - m[..., 1, 2] * m[..., 0, 2]) + m[..., 0, 2] * (m[..., 0, 1] * m[..., 1, 2]
-           - d1 * m[..., 0, 2]))
+    det = d0 * (d1 * d2 - m12 ** 2) - m01 * (m01 * d2 - m12 * m02) + m02 * (m01 * m12 - d1 * m02)
     rr = np.clip(det / (2 * ps ** 3), -1.0, 1.0)
     return q + 2 * p * np.cos(np.arccos(rr) / 3)
 
 
-def _finish(q, flags, obs, b, r, a, single, method, on_invalid):
+def _finish(q, flags, obs, loss, single, method, on_invalid):
     valid = flags == 0
-    if on_invalid not in ("raise", "flag"):
-        raise SpecError(f"on_invalid must be 'raise' or 'flag', got {on_invalid!r}",
-                        field="on_invalid")
     if on_invalid == "raise" and not np.all(valid):
         k = int(np.flatnonzero(~valid)[0])
         raise SpecError(f"Wahba problem {k} ({method}): {WahbaFlag(int(flags[k])).describe()}"
                         f" ({int(np.sum(~valid))} of {valid.size} problems invalid; pass "
                         "on_invalid='flag' to get per-problem flags)", field="b_B")
-    q = quat_positive(q)
-    q = np.where(valid[:, None], q, np.nan)
-    loss = np.where(valid, _loss(q, b, r, a), np.nan)
+    if not valid.all():
+        q = np.where(valid[:, None], q, np.nan)
+        loss = np.where(valid, loss, np.nan)
     if single:
         return WahbaSolution(q[0], valid[0], flags[0], obs[0], loss[0], method)
     return WahbaSolution(q, valid, flags, obs, loss, method)
 
 
+#: problems per chunk: the temporaries of a chunk stay in the CPU cache (measured ~1.5x faster
+#: than whole-batch arrays at 100,000 problems)
+CHUNK = 8192
+
+
+def _dcm_parts(q):
+    """The nine entries of ``A_BN(q)`` (row-major), component arrays."""
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    xx, yy, zz, ww = x * x, y * y, z * z, w * w
+    xy, xz, yz, xw, yw, zw = x * y, x * z, y * z, x * w, y * w, z * w
+    return (ww + xx - yy - zz, 2 * (xy + zw), 2 * (xz - yw),
+            2 * (xy - zw), ww - xx + yy - zz, 2 * (yz + xw),
+            2 * (xz + yw), 2 * (yz - xw), ww - xx - yy + zz)
+
+
 def _loss(q, b, r, a):
-    from attopt.dynamics.quaternion import quat_to_dcm
-    qs = np.where(np.isfinite(q), q, np.array([0, 0, 0, 1.0]))
-    Ar = np.matmul(r, np.swapaxes(quat_to_dcm(qs), -1, -2))
-    return np.sum(a * (1.0 - np.einsum("kni,kni->kn", b, Ar)), axis=1)
+    """``sum_i a_i (1 - b_i . A r_i) = 1/2 sum_i a_i |b_i - A r_i|^2`` (unit vectors; the
+    second form has no cancellation for small residuals)."""
+    A = _dcm_parts(q)
+    out = np.zeros(len(q))
+    for i in range(b.shape[1]):
+        rx, ry, rz = r[:, i, 0], r[:, i, 1], r[:, i, 2]
+        ex = b[:, i, 0] - (A[0] * rx + A[1] * ry + A[2] * rz)
+        ey = b[:, i, 1] - (A[3] * rx + A[4] * ry + A[5] * rz)
+        ez = b[:, i, 2] - (A[6] * rx + A[7] * ry + A[8] * rz)
+        out += a[:, i] * (ex * ex + ey * ey + ez * ez)
+    return 0.5 * out
 
 
 # ----------------------------------------------------------------------------- building blocks
@@ -310,105 +419,164 @@ def _qmethod_core(b, r, a):
     return vec[..., :, -1], np.zeros(len(B), dtype=np.int64)
 
 
-_AXIS_QUAT = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0]])
+def _profile_parts(b, r, a):
+    """The nine entries of ``B = sum_i a_i b_i r_i^T`` (row-major), component arrays (nb,)."""
+    out = []
+    for i in range(3):
+        ab = a * b[:, :, i]
+        for j in range(3):
+            p = ab * r[:, :, j]
+            out.append(_rowsum(p))
+    return out
 
 
-def _quest_invariants(B):
-    S = B + np.swapaxes(B, -1, -2)
-    sig = np.trace(B, axis1=-2, axis2=-1)
-    z = _axial(B)
-    delta = _det3_sub(S, (0, 1, 2))
-    kappa = (S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] ** 2 + S[:, 0, 0] * S[:, 2, 2]
-             - S[:, 0, 2] ** 2 + S[:, 1, 1] * S[:, 2, 2] - S[:, 1, 2] ** 2)
-    Sz = np.einsum("kij,kj->ki", S, z)
-    SSz = np.einsum("kij,kj->ki", S, Sz)
-    return S, sig, z, delta, kappa, Sz, SSz
+def _two_vector_optimal(b, r, a):
+    """Exact Wahba optimum for two observations in closed form (Markley, "Attitude
+    determination using two vector measurements", 1999): with ``b3 = b1 x b2 / |b1 x b2|``,
+    ``r3`` alike and ``lambda = sqrt(a1^2 + a2^2 + 2 a1 a2 [(b1.b2)(r1.r2) + |b1 x b2||r1 x
+    r2|])``, ``A = b3 r3^T + a1/lambda [b1 r1^T + (b1 x b3)(r1 x r3)^T] + a2/lambda [b2 r2^T +
+    (b2 x b3)(r2 x r3)^T]``. Every term is well conditioned for any weight ratio and any
+    separation the observability check accepts (no eigenvalue iteration). Uses the first two
+    used vectors of each problem; returns ``q_BN`` (nb, 4)."""
+    if b.shape[1] == 2:
+        b1, b2, r1, r2, a1, a2 = b[:, 0], b[:, 1], r[:, 0], r[:, 1], a[:, 0], a[:, 1]
+    else:
+        b1, b2, r1, r2, a1, a2 = _first_two(b, r, a)
+    b3, r3 = np.cross(b1, b2), np.cross(r1, r2)
+    nb3, nr3 = np.sqrt(_dot(b3, b3)), np.sqrt(_dot(r3, r3))
+    b3, r3 = b3 / nb3[:, None], r3 / nr3[:, None]
+    lam = np.sqrt(a1 * a1 + a2 * a2 + 2 * a1 * a2 * (_dot(b1, b2) * _dot(r1, r2) + nb3 * nr3))
+    c1, c2 = (a1 / lam)[:, None, None], (a2 / lam)[:, None, None]
+
+    def outer(u, v):
+        return u[:, :, None] * v[:, None, :]
+
+    A = (outer(b3, r3) + c1 * (outer(b1, r1) + outer(np.cross(b1, b3), np.cross(r1, r3)))
+         + c2 * (outer(b2, r2) + outer(np.cross(b2, b3), np.cross(r2, r3))))
+    return dcm_to_quat(A)
 
 
-def _quest_lambda(B, newton, max_iter, tol):
-    """lambda_max of K by Newton on its characteristic polynomial from sum a = 1 (normalised
-    weights); with ``newton=False`` the notes' approximation lambda_max = 1. Returns lambda and
-    the not-converged mask. lambda is frame invariant (the same for rotated reference frames)."""
-    lam = np.ones(len(B))
-    bad = np.zeros(len(B), dtype=bool)
-    if not newton:
-        return lam, bad
-    S, sig, z, delta, kappa, Sz, SSz = _quest_invariants(B)
-    ca = sig ** 2 - kappa
-    cb = sig ** 2 + np.sum(z * z, -1)
-    cc = delta + np.sum(z * Sz, -1)
-    cd = np.sum(z * SSz, -1)
-    ck = ca * cb + cc * sig - cd
-    cab = ca + cb
-    eps = np.finfo(float).eps
-    active = np.ones(len(B), dtype=bool)
-    for _ in range(max_iter):
-        l2 = lam * lam
-        f = l2 * l2 - cab * l2 - cc * lam + ck
-        fp = 4 * l2 * lam - 2 * cab * lam - cc
-        step = np.where(active, f / np.where(fp != 0, fp, 1.0), 0.0)
-        # converged: step below tol, or |f| at the rounding level of its own terms (a
-        # near-double root, i.e. nearly parallel vectors, converges only linearly)
-        fscale = l2 * l2 + np.abs(cab) * l2 + np.abs(cc * lam) + np.abs(ck)
-        active &= (np.abs(step) > tol) & (np.abs(f) > 16 * eps * fscale)
-        lam = lam - step
-        if not active.any():
-            break
-    return lam, active | ~np.isfinite(lam)
+def _first_two(b, r, a):
+    order = np.argsort(a <= 0, axis=1, kind="stable")[:, :2]
+    idx = np.arange(len(b))[:, None]
+    b2, r2, a2 = b[idx, order], r[idx, order], a[idx, order]
+    return b2[:, 0], b2[:, 1], r2[:, 0], r2[:, 1], a2[:, 0], a2[:, 1]
 
 
-def _quest_vector(B, lam):
-    """Shuster's unnormalised quaternion [X, gamma] = [adj(rho I - S) z, det(rho I - S)],
-    rho = lambda + sigma (proportional to q q4 at the exact eigenvalue; gamma = 1 scales the
-    Gibbs vector g = X/gamma)."""
-    S, sig, z, delta, kappa, Sz, SSz = _quest_invariants(B)
-    alpha = lam ** 2 - sig ** 2 + kappa
-    beta = lam - sig
-    gamma = (lam + sig) * alpha - delta
-    X = alpha[:, None] * z + beta[:, None] * Sz + SSz
-    q = np.concatenate([X, gamma[:, None]], -1)
-    n = np.linalg.norm(q, axis=-1)
-    return q / np.where(n > 0, n, 1.0)[:, None]
+def _adj4_best_column(h00, h01, h02, h03, h11, h12, h13, h22, h23, h33):
+    """For symmetric 4x4 ``H`` (upper entries), the column of ``adj(H)`` with the largest
+    diagonal entry. At an eigenvalue, ``adj(lambda I - K) = prod_{j != 1}(lambda - lambda_j)
+    q q^T``, so every column is proportional to ``q`` and the one with the largest ``|q_j|``
+    is the best conditioned: the generalisation of Shuster's method of sequential rotations
+    (QUEST's Rodrigues formula is column 4). Laplace expansion in 2x2 minors."""
+    s0 = h00 * h11 - h01 * h01
+    s1 = h00 * h12 - h01 * h02
+    s2 = h00 * h13 - h01 * h03
+    s3 = h01 * h12 - h11 * h02
+    s4 = h01 * h13 - h11 * h03
+    s5 = h02 * h13 - h12 * h03
+    c5 = h22 * h33 - h23 * h23
+    c4 = h12 * h33 - h13 * h23
+    c3 = h12 * h23 - h13 * h22
+    c2 = h02 * h33 - h03 * h23
+    c1 = h02 * h23 - h03 * h22
+    c0 = h02 * h13 - h03 * h12
+    d0 = h11 * c5 - h12 * c4 + h13 * c3
+    d1 = h00 * c5 - h02 * c2 + h03 * c1
+    d2 = h03 * s4 - h13 * s2 + h33 * s0
+    d3 = h02 * s3 - h12 * s1 + h22 * s0
+    col = [  # adj columns j = 0..3 (symmetric: row j of adj)
+        (d0, -h01 * c5 + h02 * c4 - h03 * c3, h13 * s5 - h23 * s4 + h33 * s3,
+         -h12 * s5 + h22 * s4 - h23 * s3),
+        (-h01 * c5 + h12 * c2 - h13 * c1, d1, -h03 * s5 + h23 * s2 - h33 * s1,
+         h02 * s5 - h22 * s2 + h23 * s1),
+        (h01 * c4 - h11 * c2 + h13 * c0, -h00 * c4 + h01 * c2 - h03 * c0, d2,
+         -h02 * s4 + h12 * s2 - h23 * s0),
+        (-h01 * c3 + h11 * c1 - h12 * c0, h00 * c3 - h01 * c1 + h02 * c0,
+         -h03 * s3 + h13 * s1 - h23 * s0, d3),
+    ]
+    j = np.argmax(np.abs(np.stack([d0, d1, d2, d3])), axis=0)
+    q = np.empty((len(j), 4))
+    for k in range(4):
+        q[:, k] = np.choose(j, [col[0][k], col[1][k], col[2][k], col[3][k]])
+    return q
 
 
-_MINORS = [np.array([1, 2, 3]), np.array([0, 2, 3]), np.array([0, 1, 3]), np.array([0, 1, 2])]
+def _quest_core(b, r, a, *, newton=True, max_iter=30, tol=1e-13, gap_min=1e-3):
+    """QUEST for a batch (weights normalised to sum 1 inside).
 
-
-def _det3_sub(H, idx):
-    """det of the symmetric 3x3 submatrix H[idx][:, idx] for each problem, without copies."""
-    i, j, k = (int(v) for v in idx)
-    a, b_, c = H[:, i, i], H[:, i, j], H[:, i, k]
-    d, e, f = H[:, j, j], H[:, j, k], H[:, k, k]
-    return a * (d * f - e * e) - b_ * (b_ * f - e * c) + c * (b_ * e - d * c)
-
-
-def _quest_core(b, r, a, *, newton=True, max_iter=30, tol=1e-13):
-    s = a.sum(1)
-    an = a / np.where(s > 0, s, 1)[:, None]
-    B = attitude_profile_matrix(b, r, an)
-    lam, bad = _quest_lambda(B, newton, max_iter, tol)
-    # Method of sequential rotations. The Rodrigues/Gibbs form divides by q4, so it is
-    # ill-conditioned where |q4| is small. adj(lambda I - K) ~ c q q^T, so its diagonal (the
-    # principal 3x3 minors) tells reliably, before solving, which |q_j| is largest. Where |q4|
-    # is less than half of it, the reference frame is turned 180 deg about axis j
-    # (B -> B diag(+-1), q' = e_j (x) q, q'_4 = -q_j; lambda is unchanged) and q = e_j^-1 (x) q'.
-    H = lam[:, None, None] * np.eye(4) - davenport_matrix(B)
-    D = np.stack([np.abs(_det3_sub(H, i)) for i in _MINORS], -1)
-    j = np.argmax(D, axis=1)
-    direct = D[:, 3] >= 0.25 * D[np.arange(len(B)), j]
-    q = np.empty((len(B), 4))
-    if direct.all():
-        q = _quest_vector(B, lam)
-    elif direct.any():
-        q[direct] = _quest_vector(B[direct], lam[direct])
-    rot = np.flatnonzero(~direct)
-    if rot.size:
-        ax = j[rot]
-        signs = -np.ones((rot.size, 3))
-        signs[np.arange(rot.size), ax] = 1.0
-        qk = _quest_vector(B[rot] * signs[:, None, :], lam[rot])
-        q[rot] = quat_mul(quat_conj(_AXIS_QUAT[ax]), qk)
-    flags = np.where(bad, int(WahbaFlag.NO_CONVERGENCE), 0).astype(np.int64)
+    * two observations: the exact closed form :func:`_two_vector_optimal`;
+    * otherwise ``lambda_max`` by Newton on the characteristic polynomial from 1 (with
+      ``newton=False`` the notes' approximation ``lambda_max = 1``), then ``q`` from the best
+      column of ``adj(lambda I - K)`` (:func:`_adj4_best_column`);
+    * where the eigenvalue gap is small the Newton root is not accurate enough (a near-double
+      root): the characteristic polynomial's slope bounds the gap from below,
+      ``lambda_1 - lambda_2 >= f'(lambda_1) / 4`` (all ``|lambda_j| <= sum a = 1``), and where
+      that bound is below ``gap_min`` the problem is solved by the q-method (symmetric eigen
+      decomposition) instead.
+    """
+    nb, n = a.shape
+    an = a / _rowsum(a)[:, None]
+    q = np.empty((nb, 4))
+    flags = np.zeros(nb, dtype=np.int64)
+    rest = np.ones(nb, dtype=bool)
+    if newton:
+        two = _rowsum(an > 0) == 2
+        if two.all():
+            return _two_vector_optimal(b, r, an), flags
+        if two.any():
+            q[two] = _two_vector_optimal(b[two], r[two], an[two])
+            rest = ~two
+    bb, rr, aa = (b, r, an) if rest.all() else (b[rest], r[rest], an[rest])
+    B00, B01, B02, B10, B11, B12, B20, B21, B22 = _profile_parts(bb, rr, aa)
+    sig = B00 + B11 + B22
+    S00, S11, S22 = 2 * B00, 2 * B11, 2 * B22
+    S01, S02, S12 = B01 + B10, B02 + B20, B12 + B21
+    z0, z1, z2 = B12 - B21, B20 - B02, B01 - B10
+    if newton:
+        kappa = S00 * S11 - S01 * S01 + S00 * S22 - S02 * S02 + S11 * S22 - S12 * S12
+        delta = (S00 * (S11 * S22 - S12 * S12) - S01 * (S01 * S22 - S12 * S02)
+                 + S02 * (S01 * S12 - S11 * S02))
+        Sz0 = S00 * z0 + S01 * z1 + S02 * z2
+        Sz1 = S01 * z0 + S11 * z1 + S12 * z2
+        Sz2 = S02 * z0 + S12 * z1 + S22 * z2
+        ca = sig * sig - kappa
+        cb = sig * sig + z0 * z0 + z1 * z1 + z2 * z2
+        cc = delta + z0 * Sz0 + z1 * Sz1 + z2 * Sz2
+        cd = Sz0 * Sz0 + Sz1 * Sz1 + Sz2 * Sz2
+        ck = ca * cb + cc * sig - cd
+        cab = ca + cb
+        lam = np.ones(len(sig))
+        eps = np.finfo(float).eps
+        active = np.ones(len(sig), dtype=bool)
+        for _ in range(max_iter):
+            l2 = lam * lam
+            f = l2 * l2 - cab * l2 - cc * lam + ck
+            fp = 4 * l2 * lam - 2 * cab * lam - cc
+            step = np.where(active, f / np.where(fp != 0, fp, 1.0), 0.0)
+            fscale = l2 * l2 + np.abs(cab) * l2 + np.abs(cc * lam) + np.abs(ck)
+            active &= (np.abs(step) > tol) & (np.abs(f) > 16 * eps * fscale)
+            lam = lam - step
+            if not active.any():
+                break
+        fp = 4 * lam ** 3 - 2 * cab * lam - cc
+        ill = ~(fp >= 4 * gap_min)   # includes NaN
+        nonconv = active | ~np.isfinite(lam)
+    else:
+        lam = np.ones(len(sig))
+        ill = nonconv = np.zeros(len(sig), dtype=bool)
+    rho = lam + sig
+    qr = _adj4_best_column(rho - S00, -S01, -S02, -z0, rho - S11, -S12, -z1, rho - S22, -z2,
+                           lam - sig)
+    if ill.any():  # near-double root: the q-method on those problems
+        bi, ri, ai = bb[ill], rr[ill], aa[ill]
+        qr[ill] = _qmethod_core(bi, ri, ai)[0]
+        nonconv &= ~ill
+    if rest.all():
+        q = qr
+    else:
+        q[rest] = qr
+    flags[rest] = np.where(nonconv, int(WahbaFlag.NO_CONVERGENCE), 0)
     return q, flags
 
 
@@ -520,18 +688,35 @@ def solve_wahba(b_B, r_N, weights=None, *, method: str = "quest", on_invalid: st
         raise SpecError(f"unknown Wahba method {method!r}"
                         + (f"; did you mean {hint[0]!r}?" if hint else "")
                         + f" (choose from {', '.join(METHODS)})", field="method")
-    b, r, a, flags, obs, single = _prepare(b_B, r_N, weights, unit_tol=unit_tol,
-                                           normalize=normalize, min_angle_rad=min_angle_rad)
-    if method in ("triad", "triad_symmetric"):
-        p, q, pa, qa = _two(b, r, a, method == "triad_symmetric")
-        sep = np.minimum(np.linalg.norm(np.cross(p, q), axis=-1),
-                         np.linalg.norm(np.cross(pa, qa), axis=-1))
-        sep = np.where(np.sum(a > 0, axis=1) >= 2, sep, 0.0)
-        flags = flags | np.where((np.sum(a > 0, axis=1) >= 2) & (sep <= np.sin(min_angle_rad)),
-                                 int(WahbaFlag.UNOBSERVABLE), 0)
-    q, extra = _CORES[method](b, r, a)
-    flags = flags | extra
-    return _finish(q, flags, obs, b, r, a, single, method, on_invalid)
+    if on_invalid not in ("raise", "flag"):
+        raise SpecError(f"on_invalid must be 'raise' or 'flag', got {on_invalid!r}",
+                        field="on_invalid")
+    b_all, r_all, a_all, single = _shapes(b_B, r_N, weights, min_angle_rad)
+    nb = len(b_all)
+    q = np.empty((nb, 4))
+    flags = np.empty(nb, dtype=np.int64)
+    obs = np.empty(nb)
+    loss = np.empty(nb)
+    core = _CORES[method]
+    for s0 in range(0, nb, CHUNK):
+        sl = slice(s0, s0 + CHUNK)
+        b, r, a, amax, fl, ob = _prepare(b_all[sl], r_all[sl], a_all[sl], unit_tol=unit_tol,
+                                         normalize=normalize, min_angle_rad=min_angle_rad)
+        if method in ("triad", "triad_symmetric"):
+            fl |= _triad_unobservable(b, r, a, method == "triad_symmetric", min_angle_rad)
+        qc, extra = core(b, r, a)
+        qc = quat_positive(qc / np.sqrt(np.sum(qc * qc, -1))[:, None])
+        q[sl], flags[sl], obs[sl] = qc, fl | extra, ob
+        loss[sl] = _loss(qc, b, r, a) * amax
+    return _finish(q, flags, obs, loss, single, method, on_invalid)
+
+
+def _triad_unobservable(b, r, a, symmetric, min_angle_rad):
+    """TRIAD's own observability: its two vectors (not the whole set) must be apart."""
+    p, q, pa, qa = _two(b, r, a, symmetric)
+    sep = np.minimum(np.linalg.norm(np.cross(p, q), axis=-1),
+                     np.linalg.norm(np.cross(pa, qa), axis=-1))
+    return np.where(sep <= np.sin(min_angle_rad), int(WahbaFlag.UNOBSERVABLE), 0)
 
 
 def _method_doc(name, text):
@@ -546,8 +731,9 @@ def _method_doc(name, text):
 
 wahba_svd = _method_doc("svd", "SVD solution of Wahba's problem (Markley).")
 q_method = _method_doc("q_method", "Davenport's q-method: largest eigenvector of ``K``.")
-quest = _method_doc("quest", "QUEST: Newton on the characteristic polynomial, sequential "
-                             "rotations near 180 deg.")
+quest = _method_doc("quest", "QUEST: closed-form optimum for two vectors; Newton on the "
+                             "characteristic polynomial and the best adjugate column otherwise "
+                             "(q-method where the eigenvalue gap is small).")
 quest_gibbs = _method_doc("quest_gibbs", "Gibbs-vector approximation with lambda_max = sum a_i "
                                          "(course notes).")
 triad = _method_doc("triad", "TRIAD with the first present vector as anchor.")
@@ -573,6 +759,7 @@ def wahba_loss(q_BN, b_B, r_N, weights=None):
     a = np.where(used, a, 0.0)
     b = np.where(used[..., None], b, 0.0)
     r = np.where(used[..., None], r, 0.0)
+    q = q / np.sqrt(np.sum(q * q, -1))[:, None]  # NaN stays NaN: loss NaN
     out = _loss(q, b, r, a)
     return out[0] if single else out
 
