@@ -294,3 +294,24 @@ def test_too_wide_inertia_dispersion_fails_the_draw():
     with pytest.raises(SpecError, match="no physical inertia"):
         # J3 must stay within (0, J1 + J2 = 2]: never with sigma 1e6 about 1
         draw_inertia(np.diag([1.0, 1.0, 1.0]), model, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "problems").glob("campaign_*.yaml")),
+                         ids=lambda p: p.stem)
+def test_shipped_campaign_files_load_and_draw(path):
+    doc = read_yaml(path)
+    if "nominal" not in doc:           # a nominal file of the campaigns, not a campaign
+        return
+    from attopt.campaign import load_campaign
+    c = load_campaign(path)
+    d = c.draw(3)
+    assert d.spawn_key == (3,) and d.params
+    assert c.fingerprint == load_campaign(path).fingerprint
+
+
+def test_whole_number_written_for_a_real_field_can_be_dispersed():
+    nominal = read_yaml(NOMINAL)
+    nominal["actuators"][0]["max_torque_Nm"] = [1, 1, 1]      # ints in YAML, a float field
+    c = _camp({"actuators[0].max_torque_Nm": {"type": "normal", "sigma": 0.01}},
+              nominal=nominal)
+    assert all(isinstance(v, float) for v in c.draw(0).document["actuators"][0]["max_torque_Nm"])

@@ -206,10 +206,6 @@ class Dispersion:
                             "definiteness or the triangle inequality", field=f)
         if isinstance(m, (S.NormalModel, S.UniformModel, S.TruncatedNormalModel)):
             a = _numeric_array(value, f)
-            if _has_int(value):
-                raise SpecError("the nominal value is a whole number (an integer field); "
-                                "disperse it with type: uniform_integer, or write it as a "
-                                "decimal (e.g. 2.0) if the field is real-valued", field=f)
             for name in ("sigma", "sigma_fraction", "low", "high", "half_width",
                          "half_width_fraction"):
                 p = _param_like(getattr(m, name, None), f, a.shape, name)
@@ -359,6 +355,11 @@ class Dispersion:
                          copy_doc=False)
             out[".onset_s"] = onset if any_hit else float("nan")
         return out
+
+
+def has_int(v) -> bool:
+    """All numbers of ``v`` are Python ints (an integer-looking nominal value)."""
+    return _has_int(v)
 
 
 def _has_int(v) -> bool:

@@ -283,7 +283,8 @@ def execute(campaign, out_dir, *, runs: int | None = None, workers: int | None =
             if scheduler is not None:
                 _dask(prepared, todo, scheduler, on_record)
             else:
-                _local(prepared, todo, workers or default_workers(), on_record)
+                _local(prepared, todo, min(workers or default_workers(), len(todo)),
+                       on_record)
     finally:
         if bar is not None:
             bar.close()

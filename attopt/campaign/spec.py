@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from attopt.campaign import schema as S
-from attopt.campaign.dispersions import Dispersion, stream_key
+from attopt.campaign.dispersions import Dispersion, has_int, stream_key
 from attopt.campaign.paths import parse_path, set_path
 from attopt.errors import SpecError
 from attopt.problem.yaml_io import read_yaml
@@ -158,6 +158,26 @@ def validate_nominal(kind: str, doc, source: str):
     return simulation_loader()(doc, source)
 
 
+def _refuse_integer_field(kind, doc, d, nominal_source, source):
+    """A continuous distribution on a whole-number nominal value: ask the nominal's own schema
+    whether the field takes a real number (the value written as a float)."""
+    if not isinstance(d.model, (S.NormalModel, S.UniformModel, S.TruncatedNormalModel)):
+        return
+    from attopt.campaign.paths import get_path
+    value = get_path(doc, d.parts)
+    if not has_int(value):
+        return
+    as_float = json.loads(json.dumps(value), parse_int=float)
+    try:
+        validate_nominal(kind, set_path(doc, d.parts, as_float), nominal_source)
+    except SpecError as err:
+        f = err.field or ""
+        if f and (d.path.startswith(f) or f.startswith(d.path.split("[")[0])):
+            raise SpecError(f"'{d.path}' is a whole-number field ({err.message}); disperse it "
+                            "with type: uniform_integer", field=d.field, source=source) \
+                from None
+
+
 def campaign_from_dict(data, source: str = "<dict>", *, base_dir=None,
                        nominal_document: dict | None = None) -> Campaign:
     """Build a :class:`Campaign` from a parsed campaign document. The nominal file is read
@@ -180,10 +200,15 @@ def campaign_from_dict(data, source: str = "<dict>", *, base_dir=None,
         raise SpecError("the nominal file's top level must be a mapping", field="nominal",
                         source=source)
     doc = copy.deepcopy(nominal_document)
+    created = []
     for path, value in m.overrides.items():
         f = f"overrides.{path}"
         parts = parse_path(path, field=f)
         try:
+            from attopt.campaign.paths import get_path
+            parent = get_path(doc, parts[:-1], field=f)
+            if isinstance(parent, dict) and parts[-1] not in parent:
+                created.append((path, parts[-1]))
             doc = set_path(doc, parts, copy.deepcopy(value), field=f, create=True)
         except SpecError as err:
             raise err.located(source=source) from None
@@ -213,8 +238,14 @@ def campaign_from_dict(data, source: str = "<dict>", *, base_dir=None,
     try:
         validate_nominal(m.kind, doc, nominal_source)
     except SpecError as err:
+        for path, key in created:           # an override that added a key the file refuses
+            if f"'{key}'" in err.message:
+                raise SpecError(f"the nominal file refuses it: {err.message}",
+                                field=f"overrides.{path}", source=source) from None
         raise SpecError(f"the nominal file (after overrides) is invalid: {err}",
                         field="nominal", source=source) from None
+    for d in disp:
+        _refuse_integer_field(m.kind, doc, d, nominal_source, source)
     return Campaign(name=m.name, description=m.description, source=source,
                     nominal_source=nominal_source, kind=m.kind, seed=m.seed, runs=m.runs,
                     nominal=doc, dispersions=tuple(disp), requirements=tuple(m.requirements),
