@@ -11,6 +11,9 @@ The flat API (imported lazily, so ``import attopt`` stays cheap)::
     run = attopt.run_scenario(sc)
     run.save("results/leo")
 
+    sim = attopt.load_any_scenario("problems/sim_rw_slew_pd.yaml")   # closed loop
+    run = attopt.simulate(sim)                    # attopt.simulation.run.save_run(run, dir)
+
 Subpackages
 -----------
 dynamics     quaternion/MRP algebra (numpy and CasADi twins), rigid body with internal
@@ -48,16 +51,33 @@ _EXPORTS = {
     "load_problem": "attopt.problem.loader:load_problem",
     "problem_from_dict": "attopt.problem.loader:problem_from_dict",
     "load_scenario": "attopt.scenario.loader:load_scenario",
+    "load_any_scenario": "attopt.scenario.loader:load_any_scenario",
     "check_file": "attopt.cli.check:check_file",
     # solving and running
     "solve": "attopt.mpc.slew.solve:solve",
     "run_scenario": "attopt.scenario.run:run_scenario",
+    "simulate": "attopt.simulation.run:simulate",
     # result and specification types
     "SlewProblem": "attopt.problem.spec:SlewProblem",
+    "Attitude": "attopt.problem.spec:Attitude",
+    "BoundaryCondition": "attopt.problem.spec:BoundaryCondition",
+    "Objective": "attopt.problem.spec:Objective",
+    "ObjectiveKind": "attopt.problem.spec:ObjectiveKind",
+    "Cone": "attopt.problem.spec:Cone",
+    "ConeKind": "attopt.problem.spec:ConeKind",
+    "RateLimit": "attopt.problem.spec:RateLimit",
+    "SolverOptions": "attopt.problem.spec:SolverOptions",
+    "Method": "attopt.problem.spec:Method",
+    "RigidBodySpec": "attopt.dynamics.rigid_body:RigidBodySpec",
+    "BodyTorqueSpec": "attopt.actuators.body_torque:BodyTorqueSpec",
+    "WheelArraySpec": "attopt.actuators.wheels:WheelArraySpec",
+    "CMGArraySpec": "attopt.actuators.cmg:CMGArraySpec",
     "Solution": "attopt.mpc.slew.solution:Solution",
     "Verification": "attopt.mpc.slew.verify:Verification",
     "Scenario": "attopt.scenario.loader:Scenario",
     "EstimationRun": "attopt.scenario.run:EstimationRun",
+    "SimulationScenario": "attopt.simulation.build:SimulationScenario",
+    "SimulationRun": "attopt.simulation.loop:SimulationRun",
     # errors
     "AttoptError": "attopt.errors:AttoptError",
     "SpecError": "attopt.errors:SpecError",

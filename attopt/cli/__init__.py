@@ -35,7 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``attopt`` argument parser with every sub-command of ``COMMAND_MODULES``."""
     from attopt import __version__
     from attopt.cli.common import SubcommandAdder, verbosity_parent
-    parser = argparse.ArgumentParser(prog="attopt", description=__doc__.splitlines()[0],
+    parser = argparse.ArgumentParser(prog="attopt", description="attopt: spacecraft attitude "
+                                     "manoeuvres from YAML files (exit codes: 0 success, 1 not "
+                                     "solved, evidence written; 2 invalid input)",
                                      parents=[verbosity_parent()])
     parser.add_argument("--version", action="version", version=f"attopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 from attopt.errors import SpecError
 
-__all__ = ["FileKind", "FILE_KINDS", "register_file_kind", "detect_kind", "check_file"]
+__all__ = ["FileKind", "FILE_KINDS", "register_file_kind", "detect_kind", "check_file",
+           "describe_problem", "describe_scenario", "load_nmpc"]
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,12 @@ FILE_KINDS = [
              ("seed", "duration_s", "orbit", "attitude", "sensors", "estimator", "output",
               "controller", "manoeuvre", "simulation"),
              "attopt.scenario.loader:load_any_scenario", "attopt.cli.check:describe_scenario"),
+    FileKind("campaign", "Monte Carlo campaign",
+             ("nominal", "kind", "runs", "overrides", "dispersions", "requirements"),
+             "attopt.campaign.spec:load_campaign"),
+    FileKind("nmpc", "NMPC controller",
+             ("horizon", "weights", "soft_constraints", "fallback"),
+             "attopt.cli.check:load_nmpc"),
 ]
 """The registered file kinds, in priority order for ties."""
 
@@ -81,6 +88,12 @@ def detect_kind(data, source: str = "<input>") -> FileKind:
         raise SpecError(f"cannot tell what kind of file this is from its top-level keys; "
                         f"expected one of: {expected}", source=source)
     return best[2]
+
+
+def load_nmpc(path):
+    """An NMPC controller file (:meth:`attopt.mpc.nmpc.spec.NMPCSpec.from_yaml`)."""
+    from attopt.mpc.nmpc.spec import NMPCSpec
+    return NMPCSpec.from_yaml(path)
 
 
 def describe_problem(problem) -> str:
@@ -129,7 +142,13 @@ def register(sub):
 def run(args) -> int:
     """Run the command; returns the exit code (0 valid, 2 invalid)."""
     fk, obj = check_file(args.file, args.kind)
-    text = (_resolve(fk.describe)(obj) if fk.describe
-            else f"{fk.title} {getattr(obj, 'name', '')!r}")
+    if fk.describe:
+        text = _resolve(fk.describe)(obj)
+    elif callable(getattr(obj, "describe", None)):
+        text = obj.describe()
+        text = text.split("OK: ", 1)[1] if "OK: " in text else text
+    else:
+        name = getattr(obj, "name", None)
+        text = fk.title + (f" {name!r}" if name else "")
     print(f"{args.file}: OK: {text}")
     return 0

@@ -36,6 +36,8 @@ def run(args) -> int:
     result = run_scenario(scenario)
     _log.info("run done in %.1f s; writing %s", time.perf_counter() - t0, out)
     s = write_outputs(result, out, force=args.force, plots=not args.no_plots)
+    if getattr(args, "quiet", False):
+        return 0
     e = s["attitude_error"]
     rms = ", ".join(f"{a} {v:.3g}" for a, v in e["rms_arcsec"].items())
     mx = ", ".join(f"{a} {v:.3g}" for a, v in e["max_abs_arcsec"].items())

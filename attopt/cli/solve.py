@@ -74,7 +74,7 @@ def run(args) -> int:
             write_json(tmp / "summary.json", summary)
     if args.json:
         print(json.dumps(jsonable(summary), indent=2))
-    elif sol is not None:
+    elif sol is not None and not getattr(args, "quiet", False):
         print(f"{problem.name}: {summary['status']}, verified={summary['verified']}, "
               f"final_time_s={summary['final_time_s']:.9g}, objective={summary['objective']:.9g}"
               f" {summary.get('objective_unit', '')}, solve_time_s="

@@ -1,7 +1,7 @@
 """Attitude dynamics: the one place where attopt's conventions are stated.
 
-Conventions (obeyed everywhere in attopt; see also shared CONVENTIONS.md)
--------------------------------------------------------------------------
+Conventions (obeyed everywhere in attopt; written out in docs/conventions.md)
+----------------------------------------------------------------------------
 Frames
     ``N`` inertial (ECI); ``B`` body; ``O`` orbit frame (LVLH: z to nadir, y to minus orbit
     normal, x completing the triad); a sensor/actuator frame ``S`` is fixed in ``B`` by ``A_SB``.
