@@ -43,15 +43,15 @@ def _ver(mod):
         return "not installed"
 
 
-def _run(alloc, Ts, warm=200):
+def _run(alloc, Ts, warm=200, clock=time.perf_counter):
     """Time ``alloc.allocate`` on each command after ``warm`` warm-up calls."""
     for T in np.random.default_rng(99).uniform(-0.25, 0.25, (warm, 3)):
         alloc.allocate(T)
     t, res = [], []
     for T in Ts:
-        t0 = time.perf_counter()
+        t0 = clock()
         r = alloc.allocate(T)
-        t.append(time.perf_counter() - t0)
+        t.append(clock() - t0)
         res.append(r)
     return t, res
 
@@ -120,11 +120,17 @@ def main(n: int = 10_000, seed: int = 3, n_slow: int = 1000) -> dict:
     print(f"\nB3 target (median <= 25 us, p99 <= 60 us per allocation, default path): median "
           f"{med:.1f} us ({'met' if med <= 25 else 'NOT met'}), p99 {p99:.1f} us "
           f"({'met' if p99 <= 60 else 'NOT met'})")
+    t_cpu, _ = _run(alloc, Ts, warm=0, clock=time.process_time)
+    cm, cp = np.median(t_cpu) * 1e6, np.percentile(t_cpu, 99) * 1e6
+    print(f"   same default path timed with time.process_time (CPU time of this process: "
+          f"excludes preemption by the other processes on this shared machine): median "
+          f"{cm:.1f} us, p99 {cp:.1f} us ({'met' if cm <= 25 and cp <= 60 else 'NOT met'})")
     big = alloc.allocate([1e200, 0.0, 0.0])
     print(f"huge command [1e200, 0, 0] N m: {big.status.name}, scale {big.scale:.4g}, achieved "
           f"{big.achieved[0]:.4f} N m along it, angle {big.angle_rad:.1e} rad")
     _others(seed)
-    return dict(median_us=float(med), p99_us=float(p99))
+    return dict(median_us=float(med), p99_us=float(p99), cpu_median_us=float(cm),
+                cpu_p99_us=float(cp))
 
 
 def _others(seed: int, n: int = 2000) -> None:

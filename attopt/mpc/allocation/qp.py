@@ -29,8 +29,12 @@ Main QP (stage 2), in ``z``::
 When the command is saturated (``s < 1``) and stage 1 found the facet ``c`` the ray leaves by,
 every generator with ``|c.m_i| > 1e-10 max_j |c.m_j|`` is fixed at the limit of the sign of
 ``c.m_i`` (``zl_i = zu_i``, an equality bound): on that facet this is implied by optimality, and
-it leaves the solver a consistent problem in the free variables. The answer is
-``u = clip(d z, lower, upper)``.
+it leaves the solver a consistent problem in the free variables. Should the solver still fail
+(dependent free columns), the same QP is solved once more without the fixing and with
+``t = (1 - 1e-12) g T^`` (just inside the set). The answer is ``u = clip(d z, lower, upper)``,
+accepted when ``|M u - t| <= tolerance * max(|t|, R)``, ``R = |(|M| d)|`` (else the
+KKT-verified active-set step of :mod:`.shortcuts`, else status ``INACCURATE``); a solver
+failure gives ``FALLBACK`` (clipped weighted pseudo-inverse).
 
 Least-error problem (``Saturation.LEAST_ERROR``, or a direction that cannot be produced), stage A::
 
