@@ -208,6 +208,8 @@ class NMPC:
         if X is None or not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
             return self._fail(t_s, x, StepStatus.NONFINITE if X is not None else
                               StepStatus.SOLVER_FAILED, status, it, kkt, 0.0, t0)
+        if not ok and kkt <= 10 * self.spec.tolerance:  # e.g. sqpmethod's "search direction
+            ok, status = True, f"{status} (KKT {kkt:.2g})"  # becomes too small" at the optimum
         if not ok:
             st = StepStatus.MAX_ITERATIONS if "max" in status.lower() else StepStatus.SOLVER_FAILED
             return self._fail(t_s, x, st, status, it, kkt, 0.0, t0)

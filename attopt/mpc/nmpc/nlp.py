@@ -14,6 +14,13 @@ from attopt.mpc.nmpc.spec import NMPCSolver
 
 __all__ = ["OCPNLP"]
 
+_DEBUG = False
+_QPSOL = "qrqp"
+_QPSOL_OPTIONS = {"qpoases": {"printLevel": "none", "error_on_fail": False, "sparse": False},
+                  "daqp": {"error_on_fail": False},
+                  "qrqp": {"print_iter": False, "print_header": False, "print_info": False,
+                           "error_on_fail": False}}
+
 
 class OCPNLP:
     """The NLP and its solver (``ipopt`` or ``sqpmethod`` with the exact Hessian)."""
@@ -50,7 +57,13 @@ class OCPNLP:
         J += ca.sumsqr(r_e) + f.rho * ca.sum1(ca.vec(S)) + f.eps * ca.sumsqr(S)
         w = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(S))
         self.n_w = w.numel()
-        nlp = {"x": w, "p": ca.vertcat(x0, ca.vec(P)), "f": J, "g": ca.vertcat(*g)}
+        pp = ca.vertcat(x0, ca.vec(P))
+        G = ca.vertcat(*g)
+        nlp = {"x": w, "p": pp, "f": J, "g": G}
+        lam_g, lam_x = ca.SX.sym("lam_g", G.numel()), ca.SX.sym("lam_x", w.numel())
+        grad_L = ca.gradient(J, w) + ca.jtimes(G, w, lam_g, True) + lam_x
+        self._kkt = ca.Function("kkt", [w, pp, lam_g, lam_x], [grad_L, G],
+                                ["w", "p", "lam_g", "lam_x"], ["grad_L", "g"])
         self.lbg = np.concatenate([np.ravel(a) for a in lbg])
         self.ubg = np.concatenate([np.ravel(a) for a in ubg])
         self.lbw = np.concatenate([np.full(nx * N, -np.inf), np.tile(f.u_lo, N), np.zeros(ns * N)])
@@ -63,20 +76,20 @@ class OCPNLP:
                     "ipopt.linear_solver": "mumps", "error_on_fail": False}
             self.solver = ca.nlpsol("nmpc_ipopt", "ipopt", nlp, opts)
         else:
-            opts = {"qpsol": "qrqp", "print_time": False, "print_header": False,
-                    "print_iteration": False, "print_status": False,
-                    "qpsol_options": {"print_iter": False, "print_header": False,
-                                      "print_info": False, "error_on_fail": False},
+            opts = {"qpsol": _QPSOL, "print_time": False, "print_header": False,
+                    "print_iteration": _DEBUG, "print_status": False,
+                    "qpsol_options": _QPSOL_OPTIONS[_QPSOL],
                     "max_iter": spec.max_iterations, "tol_pr": spec.tolerance,
                     "tol_du": spec.tolerance, "error_on_fail": False,
-                    "convexify_strategy": "regularize", "hessian_approximation": "exact"}
+                    "hessian_approximation": "exact"}
             self.solver = ca.nlpsol("nmpc_sqp", "sqpmethod", nlp, opts)
         self.kind = spec.solver
 
     def solve(self, x0, P, X_guess, U_guess, S_guess=None):
         """Solve for ``x0`` (n_x) and node parameters ``P`` (N+1, n_p) from a guess ``X_guess``
         (N+1, n_x; row 0 ignored), ``U_guess`` (N, n_u). Returns ``(X (N+1, n_x), U (N, n_u),
-        S (N, n_s), success, status, iterations, kkt)``."""
+        S (N, n_s), success, status, iterations, kkt)`` with ``kkt`` the max of the
+        Lagrangian gradient and the constraint violation at the solution (inf-norms)."""
         f = self.form
         N, nx, nu, ns = f.N, f.n_x, f.n_u, f.n_s
         S_guess = np.zeros((N, ns)) if S_guess is None else S_guess
@@ -93,11 +106,9 @@ class OCPNLP:
         X = np.vstack([x0, w[:nx * N].reshape(N, nx)])
         U = w[nx * N:nx * N + nu * N].reshape(N, nu)
         S = w[nx * N + nu * N:].reshape(N, ns)
-        it = st.get("iterations", {})
-        kkt = np.inf
-        if it:
-            pr = it.get("inf_pr", [np.inf])[-1]
-            du = it.get("inf_du", [np.inf])[-1]
-            kkt = float(max(pr, du))
+        gl, gv = (np.asarray(v).ravel() for v in self._kkt(sol["x"], args["p"], sol["lam_g"],
+                                                            sol["lam_x"]))
+        viol = np.maximum(np.maximum(self.lbg - gv, gv - self.ubg), 0.0)
+        kkt = float(max(np.max(np.abs(gl), initial=0.0), np.max(viol, initial=0.0)))
         ok = bool(st.get("success", False))
         return X, U, S, ok, str(st.get("return_status", "")), int(st.get("iter_count", 0)), kkt

@@ -132,23 +132,23 @@ class SparseEngine:
         Aall = []
         for k in range(N):
             A, B, d, r, Rx, ru, Ru, h, Hx, Hu = st[k]
-            Hxx = 2 * Rx.T @ Rx if k >= 1 else ca.SX.zeros(nx, nx)
-            gx = 2 * Rx.T @ r if k >= 1 else ca.SX.zeros(nx)
+            Hxx = 2 * Rx.T @ Rx if k >= 1 else ca.SX(nx, nx)
+            gx = 2 * Rx.T @ r if k >= 1 else ca.SX(nx, 1)
             Hb.append(ca.diagcat(Hxx, 2 * Ru.T @ Ru, 2 * f.eps * ca.SX.eye(ns)))
             gb += [gx, 2 * Ru.T @ ru, ca.DM.ones(ns) * f.rho]
             lbx += [ca.DM.zeros(nx) - np.inf, f.u_lo - U[:, k], ca.DM.zeros(ns)]
             ubx += [ca.DM.zeros(nx) + np.inf, f.u_up - U[:, k], ca.DM.ones(ns) * np.inf]
             # gap_k over [w_k, dx_{k+1}]
             blk = []
-            gap = ca.horzcat(A, B, ca.SX.zeros(nx, ns), -ca.SX.eye(nx))
+            gap = ca.horzcat(A, B, ca.SX(nx, ns), -ca.SX.eye(nx))
             blk.append((gap, -d, -d))
             lin, llo, lup = [], [], []
             if ih:
-                lin.append(ca.horzcat(Hx[ih, :], Hu[ih, :], ca.SX.zeros(len(ih), ns)))
+                lin.append(ca.horzcat(Hx[ih, :], Hu[ih, :], ca.SX(len(ih), ns)))
                 llo.append(f.h_lo[ih] - h[ih]), lup.append(f.h_up[ih] - h[ih])
             if k >= 1 and ic:
                 _, _, c, Cx, _, _ = nd[k]
-                lin.append(ca.horzcat(Cx[ic, :], ca.SX.zeros(len(ic), nu + ns)))
+                lin.append(ca.horzcat(Cx[ic, :], ca.SX(len(ic), nu + ns)))
                 llo.append(f.c_lo[ic] - c[ic]), lup.append(f.c_up[ic] - c[ic])
             if ns:
                 _, _, _, _, cs, CSx = nd[k + 1]
@@ -167,15 +167,15 @@ class SparseEngine:
         rowsA, lbA, ubA = [], [], []
         for k, gap, lin, llo, lup in Aall:
             o = k * nw_k
-            row = ca.horzcat(ca.SX.zeros(nx, o), gap, ca.SX.zeros(nx, n_w - o - nw_k - nx))
+            row = ca.horzcat(ca.SX(nx, o), gap, ca.SX(nx, n_w - o - nw_k - nx))
             rowsA.append(row)
             lbA.append(-st[k][2]), ubA.append(-st[k][2])
             for m, lo_, up_ in zip(lin, llo, lup):
-                rowsA.append(ca.horzcat(ca.SX.zeros(m.size1(), o), m,
-                                        ca.SX.zeros(m.size1(), n_w - o - nw_k)))
+                rowsA.append(ca.horzcat(ca.SX(m.size1(), o), m,
+                                        ca.SX(m.size1(), n_w - o - nw_k)))
                 lbA.append(lo_), ubA.append(up_)
         if ic:
-            rowsA.append(ca.horzcat(ca.SX.zeros(len(ic), N * nw_k), Cx[ic, :]))
+            rowsA.append(ca.horzcat(ca.SX(len(ic), N * nw_k), Cx[ic, :]))
             lbA.append(f.c_lo[ic] - c[ic]), ubA.append(f.c_up[ic] - c[ic])
         Hs = ca.diagcat(*Hb)
         Asx = ca.vertcat(*rowsA)
@@ -185,15 +185,15 @@ class SparseEngine:
              ca.vertcat(*ubx)], ["Xbar", "Ubar", "P"], ["H", "g", "A", "lba", "uba", "lbx", "ubx"])
         self.n_w, self.nw_k = n_w, nw_k
         if backend is QPBackend.HPIPM:
-            opts = {"N": N, "nx": [nx] * (N + 1), "nu": [nu + ns] * N, "ng": ng,
+            opts = {"N": N, "nx": [nx] * (N + 1), "nu": [nu + ns] * N + [0], "ng": ng,
                     "print_problem": False, "error_on_fail": False,
-                    "hpipm": {"iter_max": int(spec.qp_max_iterations), "res_g_max": 1e-10,
-                              "res_b_max": 1e-10, "res_d_max": 1e-10, "res_m_max": 1e-10,
-                              "warm_start": 0, "mode": "robust"}}
+                    "hpipm": {"iter_max": min(int(spec.qp_max_iterations), 200),
+                              "res_g_max": 1e-8, "res_b_max": 1e-8, "res_d_max": 1e-8,
+                              "res_m_max": 1e-8, "warm_start": 0, "mode": "balance"}}
             plugin = "hpipm"
         elif backend is QPBackend.OSQP:
             opts = {"error_on_fail": False, "warm_start_primal": True,
-                    "osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9,
+                    "osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7,
                              "max_iter": int(spec.qp_max_iterations) * 20, "polish": True}}
             plugin = "osqp"
         else:

@@ -1,0 +1,161 @@
+"""NMPC on benchmark B2 (shared/BENCHMARKS.md): the converged controller against an independent
+IPOPT solve of the same open-loop OCP written here by hand, RTI against converged, every QP
+backend against DAQP, bounds of the applied input."""
+import casadi as ca
+import numpy as np
+import pytest
+
+from attopt.dynamics.integrators import rk4_step_function
+from attopt.dynamics.quaternion import quat_angle, quat_error
+from attopt.mpc.nmpc import AttitudeReference, NMPC, NMPCSolver, QPBackend
+from attopt.mpc.nmpc.b2 import B2_AXES, B2_INERTIA, b2_plant, b2_spec, b2_target
+from attopt.mpc.nmpc.qp import make_engine
+
+
+def _independent_ocp_first_input(x0, q_ref, N=20, dt=0.5):
+    """B2's open-loop OCP written from the benchmark text alone (own dynamics, own RK4, own
+    error quaternion), solved by IPOPT to 1e-12."""
+    J, A = ca.DM(B2_INERTIA), ca.DM(B2_AXES)
+
+    def f(x, u):
+        q, w, h = x[0:4], x[4:7], x[7:11]
+        qv, q4 = q[0:3], q[3]
+        qdot = ca.vertcat(0.5 * (q4 * w + ca.cross(qv, w)), -0.5 * ca.dot(qv, w))
+        wdot = ca.solve(J, -ca.cross(w, J @ w + A @ h) - A @ u)
+        return ca.vertcat(qdot, wdot, u)
+
+    def rk4(x, u):
+        k1 = f(x, u)
+        k2 = f(x + dt / 2 * k1, u)
+        k3 = f(x + dt / 2 * k2, u)
+        k4 = f(x + dt * k3, u)
+        return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    def qe_vec(q):  # vector part of conj(q_ref) (x) q, scalar last, written out
+        r = ca.DM(q_ref)
+        rv, r4 = -r[0:3], r[3]
+        return r4 * q[0:3] + q[3] * rv + ca.cross(rv, q[0:3])
+
+    opti = ca.Opti()
+    X = opti.variable(11, N + 1)
+    U = opti.variable(4, N)
+    cost = 0
+    for k in range(N):
+        if k > 0:
+            cost += 100 * ca.sumsqr(qe_vec(X[0:4, k])) + 10 * ca.sumsqr(X[4:7, k])
+        cost += ca.sumsqr(U[:, k])
+        opti.subject_to(X[:, k + 1] == rk4(X[:, k], U[:, k]))
+        opti.subject_to(opti.bounded(-0.1, U[:, k], 0.1))
+        opti.subject_to(opti.bounded(-2.0, X[7:11, k + 1], 2.0))
+    cost += 1000 * ca.sumsqr(qe_vec(X[0:4, N])) + 100 * ca.sumsqr(X[4:7, N])
+    opti.subject_to(X[:, 0] == x0)
+    opti.minimize(cost)
+    opti.set_initial(X, np.repeat(np.asarray(x0)[:, None], N + 1, 1))
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "tol": 1e-12,
+                                                 "acceptable_tol": 1e-12, "sb": "yes"})
+    sol = opti.solve()
+    return np.asarray(sol.value(U))[:, 0]
+
+
+def _x0_mid_manoeuvre():
+    """A state partway through the B2 slew (rates and wheel momenta non-zero)."""
+    q = np.array([0.1, 0.12, 0.08, 1.0])
+    return np.concatenate([q / np.linalg.norm(q), [0.01, -0.02, 0.015], [0.1, -0.2, 0.05, 0.3]])
+
+
+@pytest.mark.parametrize("solver", [NMPCSolver.SQP_GAUSS_NEWTON, NMPCSolver.IPOPT,
+                                    NMPCSolver.SQP_EXACT])
+@pytest.mark.parametrize("start", ["rest", "moving"])
+def test_converged_first_step_equals_independent_ipopt(solver, start):
+    x0 = np.r_[0, 0, 0, 1.0, np.zeros(7)] if start == "rest" else _x0_mid_manoeuvre()
+    u_ref = _independent_ocp_first_input(x0, b2_target())
+    ctl = NMPC(b2_plant(), b2_spec(solver=solver, tolerance=1e-11, max_iterations=200),
+               AttitudeReference(b2_target()))
+    res = ctl.step(0.0, x0)
+    assert res.ok, res.detail
+    np.testing.assert_allclose(res.u, u_ref, atol=1e-6)
+
+
+def _closed_loop(spec, steps=120):
+    plant = b2_plant()
+    ctl = NMPC(plant, spec, AttitudeReference(b2_target()))
+    sim = rk4_step_function(plant.ode, 10)
+    x = np.r_[0, 0, 0, 1.0, np.zeros(7)]
+    errs, us = [], []
+    fine = rk4_step_function(plant.ode, 1)
+    for k in range(steps):
+        r = ctl.step(0.5 * k, x)
+        assert np.all(r.u <= 0.1 + 1e-12) and np.all(r.u >= -0.1 - 1e-12)
+        us.append(r.u)
+        for m in range(10):  # dense plant trajectory (0.05 s), same RK4 as one sim step
+            x = np.asarray(fine(x, r.u, 0.5 * k + 0.05 * m, 0.05)).ravel()
+            errs.append(np.degrees(quat_angle(quat_error(b2_target(), x[:4]))))
+    del sim
+    errs = np.array(errs)
+    t = 0.05 * np.arange(1, errs.size + 1)
+    above = np.flatnonzero(errs >= 0.1)
+    settle = t[above[-1] + 1] if above.size else 0.0
+    us = np.array(us)
+    return settle, float(np.sum(us**2) * 0.5), us, ctl
+
+
+def test_rti_closed_loop_matches_converged():
+    """Issue 7 item 4: same settle time (+-0.1 s) and sum|u|^2 dt within 0.1 %."""
+    s_c, e_c, u_c, ctl_c = _closed_loop(b2_spec(solver=NMPCSolver.SQP_GAUSS_NEWTON))
+    s_r, e_r, u_r, ctl_r = _closed_loop(b2_spec(solver=NMPCSolver.RTI))
+    assert ctl_c.n_fallbacks == 0 and ctl_r.n_fallbacks == 0
+    assert abs(s_c - s_r) <= 0.1 + 1e-9
+    assert abs(e_r - e_c) <= 1e-3 * e_c
+    # at convergence (last 40 steps) the inputs coincide
+    np.testing.assert_allclose(u_r[-40:], u_c[-40:], atol=1e-6)
+    # the saturated start is identical too (both at the bounds)
+    np.testing.assert_allclose(u_r[0], u_c[0], atol=1e-9)
+
+
+@pytest.mark.parametrize("backend", [QPBackend.QPSOLVERS, QPBackend.HPIPM, QPBackend.OSQP])
+def test_qp_backends_agree_with_daqp(backend):
+    """The same RTI QP through the condensed (DAQP) and the sparse (HPIPM, OSQP) forms."""
+    plant = b2_plant()
+    spec = b2_spec()
+    ctl = NMPC(plant, spec, AttitudeReference(b2_target()))
+    x = np.r_[0, 0, 0, 1.0, np.zeros(7)]
+    for k in range(5):
+        r = ctl.step(0.5 * k, x)
+        x = r.x_pred[1]
+    X, U = ctl._Xbar, ctl._Ubar
+    P = ctl._params(2.5)
+    dx0 = np.random.default_rng(1).normal(size=11) * 1e-4
+    ref_eng = make_engine(ctl.formulation, spec, QPBackend.DAQP)
+    ref = ref_eng.feedback(ref_eng.prepare(X, U, P), dx0)
+    eng = make_engine(ctl.formulation, spec, backend)
+    got = eng.feedback(eng.prepare(X, U, P), dx0)
+    assert ref.ok
+    tol = 1e-4 if backend is QPBackend.OSQP else 1e-5
+    np.testing.assert_allclose(got.dU, ref.dU, atol=tol)
+    np.testing.assert_allclose(got.dX, ref.dX, atol=tol)
+
+
+def test_h_w_bound_binds_and_holds():
+    """With a 0.25 N m s wheel limit the momentum bound is active; the plan respects it and
+    the applied inputs stay in their box."""
+    import dataclasses
+    from attopt.actuators.wheels import WheelArraySpec, wheel_part
+    from attopt.dynamics.plant import assemble_plant
+    from attopt.dynamics.rigid_body import RigidBodySpec
+    wheels = WheelArraySpec(axes_B=B2_AXES, spin_inertia_kgm2=0.01, max_torque_Nm=0.1,
+                            max_momentum_Nms=0.25)
+    plant = assemble_plant(RigidBodySpec(B2_INERTIA), [wheel_part(wheels)])
+    spec = dataclasses.replace(b2_spec(), horizon_intervals=10)
+    ctl = NMPC(plant, spec, AttitudeReference(b2_target()))
+    sim = rk4_step_function(plant.ode, 10)
+    x = np.r_[0, 0, 0, 1.0, np.zeros(7)]
+    hmax = 0.0
+    for k in range(60):
+        r = ctl.step(0.5 * k, x)
+        assert r.ok
+        assert np.all(np.abs(r.u) <= 0.1 + 1e-12)
+        assert np.all(np.abs(r.x_pred[1:, 7:]) <= 0.25 + 1e-6)
+        x = np.asarray(sim(x, r.u, 0.5 * k, 0.5)).ravel()
+        hmax = max(hmax, np.max(np.abs(x[7:])))
+    assert hmax > 0.24  # the bound was reached (it binds), and held up to RK4 mismatch
+    assert hmax <= 0.25 + 1e-3
