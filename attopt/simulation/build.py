@@ -301,6 +301,9 @@ def _check_nmpc(d, source):
                         field="controller.type") from None
     try:
         NMPCSpec.from_dict(d, source)
+    except ImportError as err:
+        raise SpecError(f"the NMPC schema is not available in this installation ({err})",
+                        field="controller.nmpc") from None
     except SpecError as err:
         raise err.located(field_prefix="controller.nmpc") from None
 

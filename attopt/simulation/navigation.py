@@ -5,8 +5,9 @@
 state: at every gyro sample the MEKF (:class:`attopt.estimation.mekf.MEKF`) is propagated with
 the measured rate, then every sensor due at that instant updates it (a quaternion sensor with
 its covariance, a direction sensor with its ``u_B``, ``ref_N``, ``sigma_rad``); invalid samples
-and samples inside an outage window are missing measurements. The rate estimate is the gyro
-sample minus the estimated bias. The magnetometer's last valid sample is the field
+and samples inside an outage window are missing measurements. The gyro is an integrating one
+(its sample at ``t_k`` is the mean body rate over the preceding gyro period); the rate estimate
+is the gyro sample minus the estimated bias. The magnetometer's last valid sample is the field
 measurement handed to magnetic controllers.
 
 Faults: ``outages`` (sensor name -> list of ``(start_s, end_s)``) and ``bias_jumps`` (list of
@@ -16,7 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from attopt.dynamics.quaternion import quat_rotate_to_body
+from attopt.dynamics.quaternion import quat_conj, quat_mul, quat_rotate_to_body
+from attopt.sensors.base import rotvec_from_quat
 from attopt.simulation.controllers import Estimate
 
 __all__ = ["TruthNavigation", "MEKFNavigation"]
@@ -70,6 +72,7 @@ class MEKFNavigation:
         self._w = np.zeros(3)
         self._B = None
         self._tick = 0
+        self._q_prev = None
         self.stats = {n: {"samples": 0, "valid": 0, "in_outage": 0} for n in self.sensors}
 
     def _in_outage(self, name, t):
@@ -89,7 +92,16 @@ class MEKFNavigation:
         k = self._tick
         self._tick += 1
         if k % self.gyro_every == 0:
-            m = self.gyro.measure(t_s if t_s > 0 else 1e-9, q, w, None, self.rng)
+            # an integrating gyro: the sample at t_k is the mean body rate over
+            # (t_k-1, t_k] (the attitude increment over the interval / dt), which is what the
+            # MEKF's propagation assumes; the instantaneous rate at t_k would put the
+            # angular acceleration times dt/2 into the bias estimate during a slew
+            if self._q_prev is None:
+                w_mean = w
+            else:
+                w_mean = rotvec_from_quat(quat_mul(quat_conj(self._q_prev), q)) / self.dt_gyro
+            self._q_prev = q.copy()
+            m = self.gyro.measure(t_s if t_s > 0 else 1e-9, q, w_mean, None, self.rng)
             wm = np.asarray(m.value, dtype=float)
             for tj, d in self.bias_jumps:
                 if t_s >= tj:
