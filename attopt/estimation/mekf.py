@@ -73,6 +73,7 @@ import numpy as np
 
 from attopt.dynamics.quaternion import check_unit_quaternion
 from attopt.errors import DimensionError, NonFiniteError, SpecError
+from attopt.validate import checked
 
 __all__ = ["MEKFConfig", "MEKF", "UpdateResult", "UpdateStatus", "SensorStats", "rotation_vector"]
 
@@ -212,6 +213,26 @@ def _three(v, field):
         raise SpecError(f"{field} must be numbers, got {v!r}", field=field) from None
 
 
+def _covariance(P, n: int, field: str) -> np.ndarray:
+    """A finite, symmetric, positive semi-definite ``n x n`` covariance, else a named error."""
+    try:
+        P = np.array(P, dtype=float)
+    except (TypeError, ValueError):
+        raise SpecError(f"{field} must be a numeric matrix", field=field) from None
+    if P.shape != (n, n):
+        raise DimensionError(f"{field} must be {n} x {n}, got shape {P.shape}", field=field)
+    if not np.all(np.isfinite(P)):
+        raise SpecError(f"{field} must be finite", field=field)
+    scale = max(float(np.max(np.abs(P))), 1e-300)
+    if np.max(np.abs(P - P.T)) > 1e-9 * scale:
+        raise SpecError(f"{field} must be symmetric", field=field)
+    P = 0.5 * (P + P.T)
+    if np.min(np.linalg.eigvalsh(P)) < -1e-12 * scale:
+        raise SpecError(f"{field} must be positive semi-definite", field=field)
+    return P
+
+
+@checked(nonzero=("q",))
 def rotation_vector(q):
     """Rotation vector (rad, shape (3,)) of a unit quaternion, the short way (``|.| <= pi``)."""
     x, y, z, w = (float(v) for v in q)
@@ -223,6 +244,9 @@ def rotation_vector(q):
     else:
         f = 2.0 * math.atan2(s, w) / s
     return np.array([f * x, f * y, f * z])
+
+
+_rotvec = rotation_vector.__wrapped__  # hot path: the filter's own finite unit quaternions
 
 
 def _qmul(p, q):
@@ -661,14 +685,16 @@ class MEKF:
             raise SpecError("give sigma_rad or R_B", field="sigma_rad")
         x, y_, z, w = self._q
         dq = _qmul((-x, -y_, -z, w), (qm[0] / n, qm[1] / n, qm[2] / n, qm[3] / n))
-        y = rotation_vector(dq)
+        y = _rotvec(dq)
         return self._gate_and_apply(sensor, y, None, R, 3)
 
     def reset_covariance(self, P=None) -> None:
         """Replace the covariance (e.g. after re-initialising the attitude from a Wahba fix)."""
         c = self.config
-        self._P = (np.diag([c.sigma0_att_rad ** 2] * 3 + [c.sigma0_bias_rad_s ** 2] * 3)
-                   if P is None else np.array(P, float))
+        if P is None:
+            self._P = np.diag([c.sigma0_att_rad ** 2] * 3 + [c.sigma0_bias_rad_s ** 2] * 3)
+            return
+        self._P = _covariance(P, 6, "P")
 
     def reset_attitude(self, q_BN, sigma_att_rad: float | None = None) -> None:
         """Set the attitude estimate (e.g. from a Wahba solution) and re-open its covariance."""

@@ -18,6 +18,7 @@ import numpy as np
 
 from attopt.dynamics.quaternion import quat_mul, quat_normalize, quat_to_dcm
 from attopt.errors import SpecError
+from attopt.validate import checked
 from attopt.sensors.base import small_rotation_quat   # re-exported: one implementation
 
 __all__ = ["GyroRun", "constant_rate_run", "star_tracker_quaternions", "vector_measurements",
@@ -49,6 +50,7 @@ class GyroRun:
     bias_B: np.ndarray
 
 
+@checked(positive=('duration_s', 'dt_s'), nonneg=('sigma_arw', 'sigma_rrw'))
 def constant_rate_run(duration_s: float, dt_s: float, omega_B, sigma_arw: float,
                       sigma_rrw: float, rng: np.random.Generator, *, q0_BN=(0, 0, 0, 1.0),
                       bias0_B=(0.0, 0.0, 0.0)) -> GyroRun:
@@ -69,6 +71,8 @@ def constant_rate_run(duration_s: float, dt_s: float, omega_B, sigma_arw: float,
     """
     if not dt_s > 0 or not duration_s >= dt_s:
         raise SpecError("need 0 < dt_s <= duration_s", field="dt_s")
+    if duration_s / dt_s > 1e8:
+        raise SpecError("more than 1e8 samples; lengthen dt_s or shorten the run", field="dt_s")
     K = int(round(duration_s / dt_s))
     t = np.arange(K + 1) * dt_s
     w = np.broadcast_to(np.asarray(omega_B, float), (K, 3))
@@ -90,6 +94,7 @@ def constant_rate_run(duration_s: float, dt_s: float, omega_B, sigma_arw: float,
     return GyroRun(t, q, np.array(w), omega_meas, bias)
 
 
+@checked(nonneg=('sigma_rad',))
 def star_tracker_quaternions(q_true_BN, sigma_rad, rng: np.random.Generator):
     """Measured attitudes ``q_true (x) dq(v)``, ``v ~ N(0, diag(sigma^2))`` in body axes.
 
@@ -100,6 +105,7 @@ def star_tracker_quaternions(q_true_BN, sigma_rad, rng: np.random.Generator):
     return quat_mul(q, small_rotation_quat(v))
 
 
+@checked(nonzero=('r_N',), nonneg=('sigma_rad',))
 def vector_measurements(q_true_BN, r_N, sigma_rad: float, rng: np.random.Generator):
     """Body-frame unit vectors ``A r_N`` with isotropic perpendicular noise ``sigma_rad`` (rad).
 
