@@ -14,6 +14,7 @@ updates, which a 60 deg initial error defeats).
 """
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 
@@ -28,6 +29,8 @@ from attopt.sensors.base import rotvec_from_quat, small_rotation_quat
 from attopt.sensors.gyro import simulate_gyro
 
 __all__ = ["EstimationRun", "run_scenario", "truth_attitude"]
+
+_log = logging.getLogger(__name__)  # progress (stages) at INFO
 
 STATUS_CODES = {"missing": 0, "accepted": 1, "rejected": 2, "reset": 3}
 
@@ -125,6 +128,8 @@ def run_scenario(sc: Scenario) -> EstimationRun:
         else:
             m = s.measure(t[idx], q_true[idx], omega[idx - 1], env, rng)
             samples[name] = (idx, m)
+    _log.info("'%s': truth and %d sensor stream(s) sampled; MEKF over %d gyro epochs", sc.name,
+              len(samples) + 1, K)
     # filter
     q0 = quat_mul(q_true[0], small_rotation_quat(-sc.initial_error_rad))
     f = MEKF(sc.mekf, q0)
