@@ -60,6 +60,11 @@ two- and three-vector problems (``benchmarks/bench_wahba.py``).
 
 The attitude accuracy itself is given by :func:`wahba_covariance` (Shuster's QUEST measurement
 model), valid when the weights are ``1/sigma^2``.
+
+"The notes": F. Bernelli Zazzera, "Spacecraft Attitude Dynamics and Control", course notes, part
+2: attitude sensors and actuators, attitude determination (Politecnico di Milano), sections
+"Attitude determination": "Geometrical methods", "Algebraic methods" and "Statistical methods"
+(pp. 32-38); see docs/references.md.
 """
 from __future__ import annotations
 
