@@ -65,7 +65,7 @@ def plot_solution(sol, out_dir) -> list:
     problem = sol.problem
     plant = problem.plant()
     ver = sol.verification
-    t, X = ver.t_fine, ver.x_fine
+    t, X = ver.t_fine, np.asarray(ver.x_fine)  # (K, n_x) in the plant layout
     xs = plant.x_layout.split(X)
     q = _unit_q(xs["q_BN"])
     w = xs["omega_B"]
@@ -212,7 +212,7 @@ def animate_solution(sol, out_dir, *, frames: int = 80, fps: int = 15):
     problem = sol.problem
     plant = problem.plant()
     ver = sol.verification
-    t, X = ver.t_fine, ver.x_fine
+    t, X = ver.t_fine, np.asarray(ver.x_fine)  # (K, n_x) in the plant layout
     xs = plant.x_layout.split(X)
     panels = [("body rate", np.degrees(xs["omega_B"]), "deg/s")]
     k_of = np.clip(np.searchsorted(sol.t, t, side="right") - 1, 0, len(sol.t) - 2)

@@ -114,7 +114,7 @@ class Solution:
                 continue
             m = float(np.min(np.minimum(U - lo, hi - U)))
             put(f"input:{b.name}", "input bound", b.unit, _bound_size(lo, hi), m)
-        xs = plant.x_layout.split(v.x_fine)
+        xs = plant.x_layout.split(np.asarray(v.x_fine))
         for b in plant.x_layout.blocks:
             if b.name in ("q_BN", "omega_B"):
                 continue
@@ -213,8 +213,8 @@ class Solution:
             s["failed_stage"] = self.stats.get("failed_stage",
                                                "verification" if not v.passed else "optimiser")
             s["hint"] = self.hint()
-        for key in ("refinement", "eigenaxis_time_s", "multistart", "stages",
-                    "final_time_unrefined_s"):
+        for key in ("optimality", "multistart_summary", "discretisation", "refinement",
+                    "eigenaxis_time_s", "multistart", "stages", "final_time_unrefined_s"):
             if key in self.stats:
                 s[key] = self.stats[key]
         return s
@@ -234,7 +234,7 @@ class Solution:
         v = self.verification
         dense = {"t": (v.t_fine, "s")}
         dense.update({k: (a, xunit.get(k, ""))
-                      for k, a in plant.x_layout.split(v.x_fine).items()})
+                      for k, a in plant.x_layout.split(np.asarray(v.x_fine)).items()})
         return {"trajectory": traj, "inputs": inputs, "dense": dense}
 
     def save(self, out_dir, *, plots: bool = True, force: bool = False, animate: bool = False,
