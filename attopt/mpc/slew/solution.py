@@ -169,7 +169,8 @@ class Solution:
             name, c = worst
             return (f"constraint '{name}' is violated by {c['violation']:.3g} {c['unit']} on "
                     "the re-integrated trajectory: more solver.intervals, or relax that limit")
-        if v.final_attitude_error_rad > v.tolerance:
+        tol = v.tolerance if isinstance(v.tolerance, (int, float)) else 1e-5
+        if v.final_attitude_error_rad > tol:
             return (f"the end attitude is missed by {np.degrees(v.final_attitude_error_rad):.3g}"
                     " deg: the limits may make the target unreachable in the allowed time; "
                     "try more solver.multistart or solver.max_iterations")
@@ -200,7 +201,7 @@ class Solution:
             "integration_defect": float(v.integration_defect),
             "final_attitude_error_rad": float(v.final_attitude_error_rad),
             "final_rate_error_rad_s": float(v.final_rate_error_rad_s),
-            "verification_tolerance": float(v.tolerance),
+            "verification_tolerance": v.tolerance,
             "constraints": cons,
             "binding_constraints": self.binding_constraints(),
             "solve_time_s": float(self.stats.get("solve_time_s", float("nan"))),
