@@ -11,7 +11,7 @@ from typing import Annotated, List, Literal, Optional, Union
 
 from pydantic import BeforeValidator, Field, model_validator
 
-from attopt.schema_base import StrictModel, excerpt
+from attopt.schema_base import Magnitude, StrictModel, excerpt
 
 __all__ = ["ProblemFile"]
 
@@ -326,8 +326,8 @@ class SolverModel(StrictModel):
     multistart: int = _SD["multistart"]
     refine: bool = _SD["refine"]
     max_iterations: int = _SD["max_iterations"]
-    tolerance: float = _SD["tolerance"]
-    verify_tolerance: float = _SD["verify_tolerance"]
+    tolerance: Annotated[float, Magnitude(1e-14, 1.0)] = _SD["tolerance"]
+    verify_tolerance: Annotated[float, Magnitude(1e-14, 1.0)] = _SD["verify_tolerance"]
 
 
 class ProblemFile(StrictModel):
