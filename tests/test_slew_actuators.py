@@ -23,7 +23,7 @@ def _load(name, **solver):
 
 def _momentum_N(sol):
     plant = sol.problem.plant()
-    return np.array([np.asarray(plant.momentum(x)[1]).ravel() for x in sol.verification.x_fine])
+    return np.array([np.asarray(plant.momentum(x)[1]).ravel() for x in sol.verification.X_fine])
 
 
 def test_wheel_slew_conserves_total_momentum_and_respects_limits():
@@ -32,7 +32,7 @@ def test_wheel_slew_conserves_total_momentum_and_respects_limits():
     assert sol.success
     H = _momentum_N(sol)  # body + wheels, inertial frame; no external torque, starts at zero
     assert np.max(np.abs(H)) < 1e-9
-    hw = sol.verification.x_fine[:, 7:11]
+    hw = sol.verification.x_fine["h_w"]
     assert np.max(np.abs(hw)) <= 0.5 + 1e-6
     assert np.max(np.abs(sol.u["tau_w"])) <= 0.1 + 1e-9
     # the momentum limit binds: with it lifted the same slew is faster, and the limited one
@@ -44,7 +44,7 @@ def test_wheel_slew_conserves_total_momentum_and_respects_limits():
     free = solve(problem_from_dict(d, "free.yaml"))
     assert free.final_time_s < 0.95 * sol.final_time_s
     assert np.max(np.abs(hw)) > 0.5 - 1e-4
-    assert np.max(np.abs(free.verification.x_fine[:, 7:11])) > 0.6
+    assert np.max(np.abs(free.verification.x_fine["h_w"])) > 0.6
 
 
 def test_cmg_slew_stays_away_from_singularity():
@@ -52,7 +52,7 @@ def test_cmg_slew_stays_away_from_singularity():
     assert sol.success
     plant = sol.problem.plant()
     c = next(c for c in plant.constraints if c.name == "cmg.singularity")
-    g = [float(c.fn(x, np.zeros(plant.n_u), 0.0)) for x in sol.verification.x_fine]
+    g = [float(c.fn(x, np.zeros(plant.n_u), 0.0)) for x in sol.verification.X_fine]
     assert min(g) >= 0.2 - 1e-5  # on the dense trajectory, between the nodes too
     H = _momentum_N(sol)
     np.testing.assert_allclose(H, np.broadcast_to(H[0], H.shape), atol=1e-8)

@@ -52,7 +52,7 @@ def test_b1a_refined_bang_bang_converges(b1a):
 
 
 def test_b1a_solution_is_a_true_rotation_to_target(b1a):
-    q = b1a.verification.x_fine[:, 0:4]
+    q = b1a.verification.x_fine["q_BN"]
     assert np.max(np.abs(np.linalg.norm(q, axis=1) - 1)) < 1e-8
     target = bilimoria_wie_180().final.attitude.q_BN
     assert quat_angle(quat_error(target, q[-1])) < 1e-7
@@ -75,7 +75,7 @@ def test_rate_limited_bang_coast_bang_closed_form():
     assert ref["method"] == "local_mesh_refinement"
     assert ref["final_time_history_s"][0] - exact > 1e-3
     assert exact - 1e-7 <= s.final_time_s < exact + 1e-5
-    assert np.max(np.abs(s.verification.x_fine[:, 6])) <= 0.4 + 1e-5
+    assert np.max(np.abs(s.verification.x_fine["omega_B"][:, 2])) <= 0.4 + 1e-5
 
 
 @pytest.mark.parametrize("method", [Method.MULTIPLE_SHOOTING, Method.COLLOCATION])
@@ -83,11 +83,19 @@ def test_minimum_energy_closed_form_and_convergence(method):
     J, th, T = 2.0, np.pi / 2, 6.0
     obj = Objective(ObjectiveKind.MINIMUM_ENERGY, final_time_s=T)
     exact = single_axis_energy(J, th, T)
-    e50 = solve(single_axis(J, 5.0, th, objective=obj, intervals=50, method=method)).objective
-    e100 = solve(single_axis(J, 5.0, th, objective=obj, intervals=100, method=method)).objective
+    s50 = solve(single_axis(J, 5.0, th, objective=obj, intervals=50, method=method))
+    s100 = solve(single_axis(J, 5.0, th, objective=obj, intervals=100, method=method))
+    e50 = s50.stats["discretisation"]["objective_discrete"]
+    e100 = s100.stats["discretisation"]["objective_discrete"]
     # piecewise-constant torque: the discrete optimum converges at second order
     assert abs(e100 - exact) / exact < 2e-4
     assert (e50 - exact) / (e100 - exact) == pytest.approx(4.0, rel=0.05)
+    # ... and the reported objective, extrapolated from N and N/2, is the continuous optimum
+    assert s100.objective == pytest.approx(exact, rel=1e-6)
+    assert s50.objective == pytest.approx(exact, rel=1e-6)
+    # the error estimate is the actual error of the discrete objective (to 5 %)
+    assert s100.stats["discretisation"]["error_estimate"] == pytest.approx(e100 - exact,
+                                                                          rel=0.05)
 
 
 def test_shooting_and_collocation_agree():
@@ -120,14 +128,14 @@ def test_keep_out_cone_holds_between_nodes_and_forces_detour():
     p = dataclasses.replace(p, solver=dataclasses.replace(p.solver, intervals=50, multistart=3))
     s = solve(p)
     cone = p.cones[0]
-    q = s.verification.x_fine[:, 0:4]
+    q = s.verification.x_fine["q_BN"]
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
     b = quat_rotate_to_inertial(q, cone.boresight_B)
     ang = np.arccos(np.clip(b @ cone.direction_N, -1, 1))
     assert np.min(ang) >= cone.half_angle_rad - 1e-5  # on the dense re-integrated path
     # the unconstrained optimum would cross the cone
     free = solve(dataclasses.replace(p, cones=()))
-    qf = free.verification.x_fine[:, 0:4]
+    qf = free.verification.x_fine["q_BN"]
     bf = quat_rotate_to_inertial(qf / np.linalg.norm(qf, axis=1, keepdims=True),
                                  cone.boresight_B)
     assert np.min(np.arccos(np.clip(bf @ cone.direction_N, -1, 1))) < cone.half_angle_rad
@@ -209,8 +217,8 @@ def test_keep_in_cone_binds_between_published_and_eigenaxis_times(b1a):
     p = bilimoria_wie_180(intervals=60, multistart=5)
     cone = Cone("z_up", ConeKind.KEEP_IN, [0, 0, 1], [0, 0, 1], np.radians(30))
     s = solve(dataclasses.replace(p, cones=(cone,)))
-    q = s.verification.x_fine[:, 0:4]
+    q = s.verification.x_fine["q_BN"]
     assert np.min(cone.margin_rad(q / np.linalg.norm(q, axis=1, keepdims=True))) >= -1e-5
-    tilt = np.max(-cone.margin_rad(b1a.verification.x_fine[:, 0:4]) + cone.half_angle_rad)
+    tilt = np.max(-cone.margin_rad(b1a.verification.x_fine["q_BN"]) + cone.half_angle_rad)
     assert tilt > np.radians(40)  # the free optimum would leave the cone
     assert b1a.final_time_s < s.final_time_s < 2 * np.sqrt(np.pi)

@@ -29,7 +29,7 @@ def _torque_map(plant):
     inputs: body torques, wheels, CMG gimbal rates, magnetorquers, thrusters)."""
     import casadi as ca
     x, u, t = ca.SX.sym("x", plant.n_x), ca.SX.sym("u", plant.n_u), ca.SX.sym("t")
-    wdot = plant.ode(x, u, t)[4:7]
+    wdot = plant.ode(x, u, t)[plant.x_layout["omega_B"]]
     G = ca.substitute(ca.jacobian(wdot, u), u, ca.DM.zeros(plant.n_u))
     a0 = ca.substitute(wdot, u, ca.DM.zeros(plant.n_u))
     return ca.Function("torque_map", [x, u, t], [G, a0])
@@ -120,13 +120,15 @@ def _integrate_rates(q0, t, W):
 
 
 def _assemble(problem, plant, label, T, t, Q, W, Wd):
+    from attopt.mpc.slew.verify import state_indices
     N = len(t) - 1
+    iq, iw, ia = state_indices(plant.x_layout)
     X = np.zeros((N + 1, plant.n_x))
-    X[:, 0:4] = Q
-    X[:, 4:7] = W
+    X[:, iq] = Q
+    X[:, iw] = W
     # actuator states: hold their initial values
     x0 = initial_state(problem, plant)
-    X[:, 7:] = x0[7:]
+    X[:, ia] = x0[ia]
     # inputs: least-squares inverse of the (input-linear) rate dynamics, clipped to the bounds;
     # actuator states follow by integrating their own dynamics with those inputs
     tm = np.linspace(0, T, N + 1)
@@ -137,18 +139,18 @@ def _assemble(problem, plant, label, T, t, Q, W, Wd):
         G, a0 = tmap(X[k], np.zeros(plant.n_u), tm[k])
         want = 0.5 * (Wd[k] + Wd[k + 1]) - np.asarray(a0).ravel()
         U[k] = np.clip(np.linalg.pinv(np.asarray(G)) @ want, lo, up)
-        if plant.n_x > 7:
+        if ia.size:
             xd = np.asarray(plant.ode(X[k], U[k], tm[k])).ravel()
-            X[k + 1, 7:] = X[k, 7:] + (tm[k + 1] - tm[k]) * xd[7:]
-    X[:, 7:] = np.clip(X[:, 7:], plant.x_layout.lower[7:], plant.x_layout.upper[7:])
+            X[k + 1, ia] = X[k, ia] + (tm[k + 1] - tm[k]) * xd[ia]
+    X[:, ia] = np.clip(X[:, ia], plant.x_layout.lower[ia], plant.x_layout.upper[ia])
     return Guess(label, T, X, U)
 
 
 def initial_state(problem, plant) -> np.ndarray:
     """The full initial state ``x0`` (q, omega, actuator states at their declared values)."""
     x0 = np.zeros(plant.n_x)
-    x0[0:4] = problem.initial.attitude.q_BN
-    x0[4:7] = problem.initial.omega_B
+    x0[plant.x_layout["q_BN"]] = problem.initial.attitude.q_BN
+    x0[plant.x_layout["omega_B"]] = problem.initial.omega_B
     for part in plant.parts:
         for name, value in part.initial_state.items():
             x0[plant.x_layout[name]] = value

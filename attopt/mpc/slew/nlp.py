@@ -201,13 +201,15 @@ def _interval_function(problem, plant, d, M, margins, sx, su):
         plo.append(np.broadcast_to(lo, (expr.numel(),)))
         pup.append(np.broadcast_to(hi, (expr.numel(),)))
 
+    iq, iw = plant.x_layout["q_BN"], plant.x_layout["omega_B"]
+
     def path_state(x, t, rates=True):
-        q, w = x[0:4], x[4:7]
+        q, w = x[iq], x[iw]
         for e, lo, hi in _cone_exprs(problem, q, margins) + _rate_exprs(problem, w):
             add_path(e, lo, hi)
         if rates and wmax is not None:
             wm = wmax - margins.get("rate_limit", 0.0)
-            add_path(w / DX[4:7], -wm / sx[4:7], wm / sx[4:7])
+            add_path(w / DX[iw], -wm / sx[iw], wm / sx[iw])
         for c in plant.constraints:
             if not c.needs_inputs:
                 m = margins.get(c.name, 0.0)
@@ -461,7 +463,7 @@ def build_nlp(problem, plant, N: int, *, T_scale: float, w_scale: float,
     lbg = [np.zeros(n_def * N)]
     ubg = [np.zeros(n_def * N)]
     if plo.size:
-        g.append(ca.vec(path[:, 1:]) if False else ca.vec(path))
+        g.append(ca.vec(path))
         lbg.append(np.tile(plo, N))
         ubg.append(np.tile(pup, N))
     Ftail, tlo, tup = _tail_function(problem, plant, margins, sx)
@@ -484,8 +486,9 @@ def build_nlp(problem, plant, N: int, *, T_scale: float, w_scale: float,
     ubT = [(obj.max_final_time_s / sT) if obj.max_final_time_s else 1e3] if free_time else []
     xl_s, xu_s = xl / sx, xu / sx
     if wmax is not None:
-        xl_s[4:7] = -wmax / sx[4:7]
-        xu_s[4:7] = wmax / sx[4:7]
+        iw = plant.x_layout["omega_B"]
+        xl_s[iw] = -wmax / sx[iw]
+        xu_s[iw] = wmax / sx[iw]
     lbx = np.concatenate([lbT, np.tile(xl_s, N + 1), np.tile(ul / su, N),
                           np.tile(xl_s, N * d) if d else np.zeros(0)])
     ubx = np.concatenate([ubT, np.tile(xu_s, N + 1), np.tile(uu / su, N),

@@ -115,8 +115,9 @@ def switching_time_optimisation(plant, x0, q_f, omega_f, bb: BangBang, *, steps_
     for j in range(n_arcs):
         g.append(Xs[:, j + 1] - arc(Xs[:, j], ca.DM(bb.levels[j]), T_acc, tau[j]))
         T_acc = T_acc + tau[j]
-    qerr = quat_error_expr(ca.DM(q_f), Xs[0:4, n_arcs])
-    g += [Xs[:, 0] - ca.DM(x0), qerr[0:3], Xs[4:7, n_arcs] - ca.DM(omega_f)]
+    iq, iw = plant.x_layout["q_BN"], plant.x_layout["omega_B"]
+    qerr = quat_error_expr(ca.DM(q_f), Xs[iq, n_arcs])
+    g += [Xs[:, 0] - ca.DM(x0), qerr[0:3], Xs[iw, n_arcs] - ca.DM(omega_f)]
     g_all = ca.vertcat(*g)
     n_eq = g_all.numel()
     g_all = ca.vertcat(g_all, qerr[3])

@@ -41,12 +41,12 @@ from attopt.mpc.slew.nlp import build_nlp
 from attopt.mpc.slew.refine import (detect_bang_bang, plan_refinement,
                                     switching_time_optimisation)
 from attopt.mpc.slew.solution import Solution
-from attopt.mpc.slew.verify import verify_trajectory
+from attopt.mpc.slew.verify import state_indices, verify_trajectory
 from attopt.problem.spec import ObjectiveKind
 
 __all__ = ["solve"]
 
-_log = logging.getLogger(__name__)  # progress: stage, multi-start k of n, refinement rounds
+_log = logging.getLogger("attopt.mpc.slew")  # progress: stage, start k of n, rounds, t_f
 
 _OPTIMAL = "Solve_Succeeded"
 _OK = (_OPTIMAL, "Solved_To_Acceptable_Level")
@@ -204,6 +204,9 @@ def solve(problem, *, allow_failure: bool = False) -> Solution:
         T, X, U, f, _ = min(failed, key=lambda c: _candidate_error(ctx, *c[:3]))
         return _finish(ctx, False, statuses, T, X, U, f, table, t_start, False, message=msg)
     T, X, U, f, ctx.lam = best
+    ctx.coarse = (Nc, f)
+    ctx.multistart_summary = _multistart_summary(table, f, n_starts, Nc, problem)
+    _log.info("multi-start: %s", ctx.multistart_summary["statement"])
 
     # ---- 2. fine grid --------------------------------------------------------------------
     margins = {}
@@ -214,6 +217,10 @@ def solve(problem, *, allow_failure: bool = False) -> Solution:
         # local optimum (seen on keep_out_sun), the coarse states and inputs do not
         nlp = ctx.nlp(N)
         ok, status, T, X, U, f = ctx.run(nlp, T, X, U, f"fine N={N}")
+        if ok and status != _OPTIMAL:  # acceptable only: once more, warm, to optimality
+            res = ctx.run_warm(N, None, T, X, U, f"fine N={N}, to optimality")
+            if res[0] and res[1] == _OPTIMAL:
+                ok, status, T, X, U, f, nlp = res
         if not ok:
             ctx.failed_stage = "fine grid"
             return _finish(ctx, False, status, T, X, U, f, table, t_start, allow_failure)
@@ -229,7 +236,10 @@ def solve(problem, *, allow_failure: bool = False) -> Solution:
         if refined is not None:
             t_nodes, X, U, f, refinement = refined
             T = float(t_nodes[-1])
+            status = refinement.get("status", status)
     ctx.refinement = refinement
+    if obj.kind is ObjectiveKind.MINIMUM_ENERGY:
+        f = _energy_extrapolation(ctx, T, X, U, f)
 
     # ---- 4. between-node check of path constraints on the final uniform grid ------------
     between = [f"{c.kind.value}:{c.name}" for c in problem.cones]
@@ -269,7 +279,7 @@ def _active_path_constraints(ctx, T, X, U):
         scales["rate_limit"] = float(np.min(rl.max_rad_s))
     if rl is not None and rl.max_norm_rad_s is not None:
         scales["rate_norm_limit"] = rl.max_norm_rad_s
-    ub = np.abs(ctx.plant.x_layout.upper[7:])
+    ub = np.abs(ctx.plant.x_layout.upper[state_indices(ctx.plant.x_layout)[2]])
     if ub.size and np.any(np.isfinite(ub)):
         scales["actuator_state_bounds"] = float(np.min(ub[np.isfinite(ub)]))
     return [k for k, sc in scales.items() if ver.margins.get(k, np.inf) < 1e-3 * sc]
@@ -311,7 +321,9 @@ def _refine(ctx, nlp, T, X, U, f):
                     "method": "switching_time_optimisation", "arcs": int(len(dur)),
                     "switch_times_s": np.cumsum(dur)[:-1].tolist(),
                     "final_time_direct_s": float(T),
-                    "arc_integration_defect": float(ver.integration_defect)}
+                    "arc_integration_defect": float(ver.integration_defect),
+                    "status": status,
+                    "discretisation_error_estimate_s": _sto_error(ctx, bb, dur)}
             ctx.stages.append({"stage": "switching-time solution rejected by verification",
                                "max_constraint_violation": ver.max_constraint_violation,
                                "integration_defect": ver.integration_defect})
@@ -401,7 +413,7 @@ def _local_mesh_refinement(ctx, T, X, U):
     ctx.frac = frac
     t_nodes = T * np.concatenate([[0.0], np.cumsum(frac)])
     return t_nodes, X, U, float(T), {"method": method, "final_time_history_s": history,
-                                     "rounds": rounds, "settled": settled,
+                                     "status": _OPTIMAL, "rounds": rounds, "settled": settled,
                                      "intervals": int(len(U)),
                                      "min_interval_s": float(T * np.min(frac))}
 
@@ -415,9 +427,9 @@ def _between_node_constraints(ctx):
     names += ["rate_limit"] if (rl is not None and rl.max_rad_s is not None) else []
     names += ["rate_norm_limit"] if (rl is not None and rl.max_norm_rad_s is not None) else []
     names += [c.name for c in ctx.plant.constraints if not c.needs_inputs]
-    xl, xu = ctx.plant.x_layout.lower, ctx.plant.x_layout.upper
-    att = ctx.plant.x_layout["omega_B"].stop
-    if np.any(np.isfinite(xl[att:]) | np.isfinite(xu[att:])):
+    ia = state_indices(ctx.plant.x_layout)[2]
+    xl, xu = ctx.plant.x_layout.lower[ia], ctx.plant.x_layout.upper[ia]
+    if np.any(np.isfinite(xl) | np.isfinite(xu)):
         names.append("actuator_state_bounds")
     return names
 
@@ -433,6 +445,159 @@ def _rise_explained(ctx, T, X, U, frac):
     t_nodes = T * np.concatenate([[0.0], np.cumsum(frac)])
     ver = ctx.verify(t_nodes, X, U, samples=8)
     return any(ver.violations.get(k, 0.0) > ctx.problem.solver.verify_tolerance for k in names)
+
+
+def _optimality(status) -> dict:
+    """Whether the returned solution is an optimum to IPOPT's tolerance or only 'acceptable'."""
+    if status == _OPTIMAL:
+        return {"optimal": True, "status": status,
+                "statement": "optimal (IPOPT Solve_Succeeded at solver.tolerance)"}
+    if status == "Solved_To_Acceptable_Level":
+        return {"optimal": False, "status": status,
+                "statement": "only acceptable (IPOPT Solved_To_Acceptable_Level: stopped at "
+                             "1000 x solver.tolerance, not at its optimum)"}
+    return {"optimal": False, "status": status, "statement": f"not converged ({status})"}
+
+
+def _multistart_summary(table, best_f, n_starts, Nc, problem) -> dict:
+    """Which optimum was found relative to the multi-start candidates (coarse grid)."""
+    conv = [r for r in table if r["status"] in _OK and np.isfinite(r["objective"])]
+    vals = np.array([r["objective"] for r in conv])
+    scale = max(abs(best_f), 1e-300)
+    reach = int(np.sum(np.abs(vals - best_f) <= 1e-6 * scale)) if vals.size else 0
+    distinct = []
+    for v in np.sort(vals):
+        if not distinct or abs(v - distinct[-1]) > 1e-6 * scale:
+            distinct.append(float(v))
+    best = next((r["guess"] for r in conv if abs(r["objective"] - best_f) <= 1e-6 * scale), None)
+    spread = float((vals.max() - vals.min()) / scale) if vals.size else 0.0
+    unit = "s" if problem.objective.kind is ObjectiveKind.MINIMUM_TIME else ""
+    statement = (f"best of {n_starts} start{'s' if n_starts != 1 else ''} on {Nc} intervals "
+                 f"(first reached by '{best}'; {reach} of {len(conv)} converged starts reached "
+                 f"it; {len(distinct)} distinct local optima, spread {spread:.3g} relative)")
+    return {"starts": int(n_starts), "converged": len(conv), "reached_best": reach,
+            "best_guess": best, "best_objective_coarse": float(best_f),
+            "distinct_optima": distinct, "relative_spread": spread, "objective_unit": unit,
+            "statement": statement + "; the best local optimum found, not a proven global one"}
+
+
+def _observed_order(levels):
+    """Convergence order ``p`` from three ``(N, objective)`` levels, ``f_N = f* + C N^-p``."""
+    (n1, f1), (n2, f2), (n3, f3) = sorted(levels)
+    d1, d2 = f1 - f2, f2 - f3
+    if d2 == 0 or d1 / d2 <= 0:
+        return None
+    r = d1 / d2
+
+    def g(p):
+        return (n1 ** -p - n2 ** -p) / (n2 ** -p - n3 ** -p) - r
+    lo, hi = 0.05, 8.0
+    if g(lo) * g(hi) > 0:
+        return None
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if g(lo) * g(mid) > 0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+ENERGY_ORDER = 2.0
+"""Convergence order of the minimum-energy objective with piecewise-constant inputs on a smooth
+optimum (the single-axis closed form is ``E_N = E* N^2 / (N^2 - 1)``)."""
+
+
+def _energy_extrapolation(ctx, T, X, U, f):
+    """Richardson extrapolation of a fixed-time minimum-energy objective to the continuous
+    optimum. The objective is also solved on ``N/2`` intervals (and ``N/4``, or the coarse
+    multi-start grid when coarser than ``N/2``); the order observed on the three levels is checked against
+    :data:`ENERGY_ORDER` (within 0.5) before ``E* = E_N + (E_N - E_{N/2}) / (2^p - 1)`` is
+    used. A non-smooth optimum (e.g. bang-off-bang propellant, order ~1, erratic) is not
+    extrapolated; its error estimate is then ``|E_N - E_{N/2}|``. Returns the objective to
+    report; the figures go to ``ctx.energy``."""
+    N = len(U)
+    levels = [(N, float(f))]
+    Nc, fc = getattr(ctx, "coarse", (N, f))
+    for n in (N // 2, Nc if Nc < N // 2 else N // 4):
+        if n < 4 or any(n == m for m, _ in levels):
+            continue
+        if n == Nc:
+            levels.append((Nc, float(fc)))
+            continue
+        T2, X2, U2 = _resample(T, X, U, n)
+        nlp = ctx.nlp(n)
+        ok, status, _, _, _, f2 = ctx.run(nlp, T2, X2, U2, f"objective on N={n} "
+                                          "(discretisation error estimate)")
+        if ok:
+            levels.append((n, float(f2)))
+    levels.sort()
+    info = {"levels": [{"intervals": int(n), "objective": v} for n, v in levels],
+            "objective_discrete": float(f), "extrapolated": False}
+    half = next((v for n, v in levels if 2 * n == N), None)
+    p = _observed_order(levels) if len(levels) == 3 else None
+    info["observed_order"] = p
+    if half is None:
+        info.update(error_estimate=None, method="no coarser level converged")
+        ctx.energy = info
+        return f
+    if p is not None and abs(p - ENERGY_ORDER) <= 0.5:
+        ext = f + (f - half) / (2.0 ** ENERGY_ORDER - 1.0)
+        info.update(extrapolated=True, objective_extrapolated=float(ext),
+                    error_estimate=float(f - ext),
+                    method=f"Richardson extrapolation of N={N} and N={N // 2} at order "
+                           f"{ENERGY_ORDER:g} (observed {p:.3f}); the error estimate is that "
+                           f"of the discrete N={N} objective")
+        ctx.energy = info
+        return float(ext)
+    info.update(error_estimate=float(abs(f - half)),
+                method=f"|E_N - E_N/2| (observed order {p if p is None else round(p, 3)} is not "
+                       f"{ENERGY_ORDER:g}: a non-smooth optimum, not extrapolated)")
+    ctx.energy = info
+    return f
+
+
+def _sto_error(ctx, bb, dur):
+    """Discretisation error estimate of a switching-time solution (s): the arcs are RK4 with
+    40 steps; re-solved with 20, the RK4 error (order 4) is ``|t_40 - t_20| / 15``."""
+    from attopt.mpc.slew.refine import BangBang
+    st, d20, _, it = switching_time_optimisation(
+        ctx.plant, ctx.x0, ctx.q_f, ctx.problem.final.omega_B,
+        BangBang(bb.levels, np.asarray(dur)), steps_per_arc=20)
+    ctx.iterations += int(it)
+    return float(abs(dur.sum() - d20.sum()) / 15.0) if st in _OK else None
+
+
+def _discretisation(ctx, f, t_nodes) -> dict:
+    """Estimated discretisation error of the reported objective, for every objective kind."""
+    obj = ctx.problem.objective
+    ref = getattr(ctx, "refinement", {"method": "none"})
+    unit = "s" if obj.kind is ObjectiveKind.MINIMUM_TIME else None
+    if obj.kind is ObjectiveKind.MINIMUM_ENERGY and getattr(ctx, "energy", None):
+        out = dict(ctx.energy)
+    elif obj.kind is ObjectiveKind.MINIMUM_TIME and ref["method"] == "switching_time_optimisation":
+        out = {"error_estimate": ref.get("discretisation_error_estimate_s"),
+               "method": "switching times optimised exactly; RK4 arc error from 40 vs 20 steps"}
+    elif obj.kind is ObjectiveKind.MINIMUM_TIME and len(ref.get("final_time_history_s", [])) > 1:
+        h = ref["final_time_history_s"]
+        out = {"error_estimate": float(abs(h[-1] - h[-2])),
+               "method": f"last mesh-refinement change ({ref.get('settled', '')}); the rounds "
+                         "converge at least linearly, so the remaining error is about this "
+                         "or less"}
+    else:
+        Nc, fc = getattr(ctx, "coarse", (None, None))
+        N = len(t_nodes) - 1
+        if Nc is None or Nc >= N:
+            out = {"error_estimate": None, "method": "no coarser grid solved"}
+        else:
+            p = 1.0  # a switch or constraint corner between nodes: first order in h
+            out = {"error_estimate": float(abs(fc - f) / ((N / Nc) ** p - 1.0)),
+                   "method": f"coarse multi-start grid N={Nc} vs N={N} at order 1 "
+                             "(conservative: switches between nodes)",
+                   "levels": [{"intervals": int(Nc), "objective": float(fc)},
+                              {"intervals": int(N), "objective": float(f)}]}
+    e = out.get("error_estimate")
+    out["relative_error_estimate"] = (float(abs(e) / abs(f)) if e is not None and f else None)
+    if unit:
+        out["unit"] = unit
+    return out
 
 
 def _candidate_error(ctx, T, X, U):
@@ -455,6 +620,16 @@ def _finish(ctx, ok, status, T, X, U, f, table, t_start, allow_failure, t_nodes=
              "refinement": getattr(ctx, "refinement", {"method": "none"})}
     if not ok or not ver.passed:
         stats["failed_stage"] = ctx.failed_stage or ("optimiser" if not ok else "verification")
+    stats["optimality"] = _optimality(status)
+    if getattr(ctx, "multistart_summary", None):
+        stats["multistart_summary"] = ctx.multistart_summary
+    stats["discretisation"] = _discretisation(ctx, f, t_nodes)
+    if ok and stats["optimality"]["optimal"] is False:
+        warnings.warn(f"slew '{problem.name}': {stats['optimality']['statement']}",
+                      RuntimeWarning)
+    _log.info("%s: %s, objective %.10g, %s (%.1f s)", problem.name,
+              "verified" if ver.passed else "NOT verified", f,
+              stats["optimality"]["statement"], stats["solve_time_s"])
     sol = Solution(problem, success, status, float(f), float(t_nodes[-1]), t_nodes,
                    plant.x_layout.split(X), plant.u_layout.split(U), ver, stats)
     if not ok:

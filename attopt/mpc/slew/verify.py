@@ -2,8 +2,9 @@
 
 The optimiser's controls (piecewise constant) are re-integrated with the adaptive integrator
 :func:`attopt.dynamics.integrators.simulate_zoh` at tight tolerances; the *integration defect*
-is the largest difference between the re-integrated and the optimiser's states at the nodes (scaled per block: quaternion components, rad/s relative to the
-peak rate, actuator states relative to their bounds). Every path constraint is then evaluated on
+is the largest difference between the re-integrated and the optimiser's states at the nodes
+(scaled per block: quaternion components, rad/s relative to the peak rate, actuator states
+relative to their bounds). Every path constraint is then evaluated on
 the dense re-integrated trajectory, between the nodes too, and the end conditions are checked.
 """
 from __future__ import annotations
@@ -15,7 +16,43 @@ import numpy as np
 from attopt.dynamics.integrators import simulate_zoh
 from attopt.dynamics.quaternion import quat_angle, quat_error
 
-__all__ = ["Verification", "verify_trajectory"]
+__all__ = ["Verification", "verify_trajectory", "StateHistory", "state_indices"]
+
+
+def state_indices(layout):
+    """``(q, omega, actuator)`` index arrays of a plant state layout
+    (:class:`~attopt.dynamics.plant.Layout`): the attitude quaternion ``q_BN``, the body rate
+    ``omega_B`` and every other (actuator) state block, in layout order."""
+    idx = np.arange(layout.size)
+    act = [idx[layout[b]] for b in layout.names if b not in ("q_BN", "omega_B")]
+    return (idx[layout["q_BN"]], idx[layout["omega_B"]],
+            np.concatenate(act) if act else np.zeros(0, dtype=int))
+
+
+class StateHistory(dict):
+    """State samples by block name, like :attr:`Solution.x`: ``h['omega_B']`` (K, 3) rad/s.
+
+    ``h.array`` (K, n_x) holds every block side by side in the plant's layout; for code written
+    against the former plain array, non-string keys index it (``h[:, 0:4]``) and
+    ``numpy.asarray(h)`` returns it (prefer the names).
+    """
+
+    def __init__(self, layout, array):
+        array = np.asarray(array)
+        super().__init__(layout.split(array))
+        self.array = array
+
+    def __getitem__(self, key):
+        if isinstance(key, str):
+            return super().__getitem__(key)
+        return self.array[key]
+
+    def __array__(self, dtype=None, copy=None):
+        return self.array if dtype is None else self.array.astype(dtype)
+
+    @property
+    def shape(self):
+        return self.array.shape
 
 
 @dataclass(frozen=True)
@@ -31,7 +68,10 @@ class Verification:
         unit: rad for cones, rad/s for rates, the constraint's own unit otherwise; 0 if it holds)
     max_constraint_violation : largest of ``violations`` (0 when all hold)
     margins : constraint name -> smallest margin on the fine grid (negative = violated)
-    t_fine, x_fine : the dense re-integrated trajectory (s; states in the plant layout)
+    t_fine : dense sample times (s), (K,)
+    x_fine : the dense re-integrated states by block name (:class:`StateHistory`, like
+        ``Solution.x``: ``x_fine['q_BN']`` (K, 4), ``x_fine['omega_B']`` (K, 3) rad/s in B);
+        ``X_fine`` is the (K, n_x) array in the plant layout
     passed : all of the above within ``tolerance``
     """
 
@@ -42,8 +82,13 @@ class Verification:
     margins: dict
     max_constraint_violation: float
     t_fine: np.ndarray = field(repr=False)
-    x_fine: np.ndarray = field(repr=False)
+    x_fine: StateHistory = field(repr=False)
     tolerance: float = 1e-5
+
+    @property
+    def X_fine(self) -> np.ndarray:
+        """The dense re-integrated states side by side, (K, n_x), in the plant layout."""
+        return np.asarray(self.x_fine)
 
     @property
     def passed(self) -> bool:
@@ -57,34 +102,35 @@ def verify_trajectory(problem, plant, t_nodes, X, U, *, q_f, tolerance, samples=
     """Verify states ``X`` (N+1, nx) and inputs ``U`` (N, nu) on the grid ``t_nodes`` (s)."""
     X = np.asarray(X)
     Xr, t_fine, x_fine = simulate_zoh(plant.ode, X[0], t_nodes, U, samples_per_interval=samples)
-    w_peak = max(np.max(np.abs(X[:, 4:7])), 1e-9)
+    iq, iw, ia = state_indices(plant.x_layout)
+    w_peak = max(np.max(np.abs(X[:, iw])), 1e-9)
     scale = np.ones(plant.n_x)
-    scale[4:7] = w_peak
-    ub = np.abs(plant.x_layout.upper[7:])
-    scale[7:] = np.where(np.isfinite(ub) & (ub > 0), ub, np.maximum(np.max(np.abs(X[:, 7:]),
+    scale[iw] = w_peak
+    ub = np.abs(plant.x_layout.upper[ia])
+    scale[ia] = np.where(np.isfinite(ub) & (ub > 0), ub, np.maximum(np.max(np.abs(X[:, ia]),
                                                                              axis=0), 1.0))
     defect = float(np.max(np.abs(Xr - X) / scale))
-    q_end = Xr[-1, 0:4] / np.linalg.norm(Xr[-1, 0:4])
+    q_end = Xr[-1, iq] / np.linalg.norm(Xr[-1, iq])
     att_err = float(quat_angle(quat_error(q_f, q_end)))
-    rate_err = float(np.max(np.abs(Xr[-1, 4:7] - problem.final.omega_B)))
+    rate_err = float(np.max(np.abs(Xr[-1, iw] - problem.final.omega_B)))
 
     margins = {}
-    q_fine = x_fine[:, 0:4] / np.linalg.norm(x_fine[:, 0:4], axis=1, keepdims=True)
+    q_fine = x_fine[:, iq] / np.linalg.norm(x_fine[:, iq], axis=1, keepdims=True)
     for c in problem.cones:
         margins[f"{c.kind.value}:{c.name}"] = float(np.min(c.margin_rad(q_fine)))
     rl = problem.rate_limit
     if rl is not None and rl.max_rad_s is not None:
-        margins["rate_limit"] = float(np.min(rl.max_rad_s - np.abs(x_fine[:, 4:7])))
+        margins["rate_limit"] = float(np.min(rl.max_rad_s - np.abs(x_fine[:, iw])))
     if rl is not None and rl.max_norm_rad_s is not None:
         margins["rate_norm_limit"] = float(rl.max_norm_rad_s
-                                           - np.max(np.linalg.norm(x_fine[:, 4:7], axis=1)))
+                                           - np.max(np.linalg.norm(x_fine[:, iw], axis=1)))
     # input bounds and plant constraints (inputs constant per interval)
     ul, uu = plant.u_layout.lower, plant.u_layout.upper
     margins["input_bounds"] = float(np.min(np.minimum(U - ul, uu - U))) if U.size else 0.0
-    xl, xu = plant.x_layout.lower[7:], plant.x_layout.upper[7:]
+    xl, xu = plant.x_layout.lower[ia], plant.x_layout.upper[ia]
     if len(xl) and np.any(np.isfinite(xl) | np.isfinite(xu)):
-        margins["actuator_state_bounds"] = float(np.min(np.minimum(x_fine[:, 7:] - xl,
-                                                                   xu - x_fine[:, 7:])))
+        margins["actuator_state_bounds"] = float(np.min(np.minimum(x_fine[:, ia] - xl,
+                                                                   xu - x_fine[:, ia])))
     for c in plant.constraints:
         vals = []
         k_of = np.clip(np.searchsorted(t_nodes, t_fine, side="right") - 1, 0, len(U) - 1)
@@ -94,4 +140,5 @@ def verify_trajectory(problem, plant, t_nodes, X, U, *, q_f, tolerance, samples=
         margins[c.name] = float(np.min(vals))
     violations = {k: max(0.0, -v) for k, v in margins.items()}
     return Verification(defect, att_err, rate_err, violations, margins,
-                        max(violations.values(), default=0.0), t_fine, x_fine, tolerance)
+                        max(violations.values(), default=0.0), t_fine,
+                        StateHistory(plant.x_layout, x_fine), tolerance)
