@@ -69,9 +69,9 @@ GSPEC = gyro.GyroSpec()
 TRACKER = stt.StarTracker()
 CAT = stars.synthetic_catalogue(500, seed=1)
 CMG = cmg.CMGArraySpec.pyramid4(rotor_momentum_Nms=1.0, max_gimbal_rate_rad_s=1.0)
-MTQ = mtq.MagnetorquerSpec([1.0, 1.0, 1.0])
-THR = thr.ThrusterSetSpec.couples12(0.5, 1.0)
-RW = wheels.WheelArraySpec.pyramid4(spin_inertia_kgm2=0.01, max_torque_Nm=0.1, max_momentum_Nms=1.0)
+MTQ = mtq.MagnetorquerArraySpec([1.0, 1.0, 1.0])
+THR = thr.ThrusterArraySpec.couples12(0.5, 1.0)
+RW = wheels.WheelArraySpec.pyramid4(spin_inertia_kg_m2=0.01, max_torque_Nm=0.1, max_momentum_Nms=1.0)
 PWPF = thr.PWPFModulator()
 MOUNT = base.Mounting()
 MRG = gyro.MechanicalRateGyro(1.0, 0.01, 10.0, 0.5)
@@ -436,3 +436,76 @@ def test_out_of_domain_arguments_are_refused(case):
             continue
         failures.append(f"{args!r:.80} {kwargs}: accepted, returned {out!r:.60}")
     assert not failures, "; ".join(failures)
+
+
+# ----------------------------------------------------------------------------- the issue's cases
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from attopt.errors import DimensionError, NonFiniteError, SpecError  # noqa: E402
+
+
+def test_issue_examples_are_refused_with_the_argument_named():
+    cases = [
+        (lambda: DIP.field_N([0.0, 0.0, 0.0], 0.0), SpecError, "r_N"),
+        (lambda: DIP.field_N([7e6, 0.0], 0.0), DimensionError, "r_N"),
+        (lambda: DIP.field_N([np.nan, 0.0, 7e6], 0.0), NonFiniteError, "r_N"),
+        (lambda: gyro.simulate_gyro(GSPEC, np.arange(5) * 0.1, np.zeros((4, 3)), rng(0)),
+         DimensionError, None),
+        (lambda: gps.resolve_baseline(np.tile(S_N[:1], (5, 1)), FRAC, 1.0), SpecError, "S_N"),
+        (lambda: gps.resolve_baseline(S_N[:2], FRAC[:2], 1.0), SpecError, "S_N"),
+        (lambda: gps.resolve_baseline(S_N, FRAC, 1.0, wavelength_m=-0.19), SpecError,
+         "wavelength_m"),
+        (lambda: ssun.sun_elevation_from_delay_with_errors(0.3, 2.0, 1.0), SpecError, "theta_rad"),
+        (lambda: gyro.allan_deviation(np.full(100, np.nan), 0.1, [1]), NonFiniteError, "rate"),
+        (lambda: gyro.allan_deviation(np.ones(100), 0.0, [1]), SpecError, "dt_s"),
+        (lambda: stt.focal_plane_to_unit(0.001, 0.002, 0.0), SpecError, "focal_length_m"),
+        (lambda: horizon.horizon_angles([0.0, 0.0, 0.0]), SpecError, "h_S"),
+        (lambda: thr.firing_arc_efficiency(4.0), SpecError, "half_arc_rad"),
+        (lambda: thr.generalized_inverse(THR.torque_matrix, [0.1, 0.0, 0.0],
+                                         np.arange(1.0, 13.0)), SpecError, "w"),
+        (lambda: PWPF.simulate([0.5, -0.5], 0.01), SpecError, "command"),
+        (lambda: thr.pwm_on_times([2.0, 1.8, 1.2], 2.0, 0.1, min_on_time_s=0.15), SpecError,
+         "min_on_time_s"),
+    ]
+    for call, kind, field in cases:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            with pytest.raises(kind) as ei:
+                call()
+        if field is not None:
+            assert getattr(ei.value, "field", None) == field, str(ei.value)
+
+
+def test_firing_arc_efficiency_closed_forms_and_spin_pulse_agree():
+    assert thr.firing_arc_efficiency(0.0) == 1.0
+    assert thr.firing_arc_efficiency(np.pi / 2) == pytest.approx(2 / np.pi, rel=1e-15)
+    assert abs(thr.firing_arc_efficiency(np.pi)) < 1e-15
+    # the impulse of a pulse over +-phi is F R 2 phi / omega times the efficiency
+    phi, F, R, w = 0.7, 10.0, 1.5, 2.0
+    imp = np.linalg.norm(thr.spin_pulse_impulse(F, R, phi, w))
+    assert imp == pytest.approx(F * R * 2 * phi / w * thr.firing_arc_efficiency(phi), rel=1e-14)
+
+
+def test_generalized_inverse_with_a_true_null_vector_reproduces_the_torque():
+    R = THR.torque_matrix
+    w = THR.positive_null_vector()
+    for T in ([0.1, 0.0, 0.0], [0.0, -0.2, 0.05], [0.3, 0.3, -0.3]):
+        F = thr.generalized_inverse(R, T, w)
+        assert np.all(F >= 0) and np.allclose(R @ F, T, atol=1e-12)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(F=st.lists(st.floats(-1.0, 3.0), min_size=1, max_size=6),
+       period=st.floats(0.01, 1.0), frac=st.floats(0.0, 1.0))
+def test_pwm_on_times_never_exceed_the_period(F, period, frac):
+    """With a minimum on-time within the period, every on-time is in [0, period], equals the
+    exact duty cycle where that is at least t_min, and is 0 or t_min below it."""
+    tmin = frac * period
+    ton = thr.pwm_on_times(np.array(F), 2.0, period, min_on_time_s=tmin)
+    exact = np.clip(np.array(F) / 2.0, 0, 1) * period
+    assert np.all((ton >= 0) & (ton <= period * (1 + 1e-12)))
+    long = exact >= tmin
+    assert np.allclose(ton[long], exact[long], rtol=0, atol=1e-15)
+    assert np.all(np.isin(ton[~long], [0.0, tmin]))
