@@ -147,11 +147,13 @@ class MEKFConfig:
                                 f"{v!r}", field=name)
 
 
-class UpdateStatus(enum.StrEnum):
+class UpdateStatus(str, enum.Enum):
     """Outcome of one measurement update (:attr:`UpdateResult.detail` says why).
 
-    A ``StrEnum``: each member equals its former status string (``"accepted"``, ...), so
-    ``res.status == "rejected"`` and tables keyed by those strings keep working.
+    A ``str`` enum: each member compares and hashes equal to its former status string
+    (``"accepted"``, ...), so ``res.status == "rejected"`` and tables keyed by those strings
+    keep working; ``str()`` gives the qualified name (``"UpdateStatus.REJECTED"``), JSON the
+    value.
     """
 
     ACCEPTED = "accepted"   # gated in and applied

@@ -18,11 +18,13 @@ class Saturation(enum.Enum):
     LEAST_ERROR = "least_error"
 
 
-class AllocationStatus(enum.StrEnum):
+class AllocationStatus(str, enum.Enum):
     """Outcome class of one allocation; :attr:`AllocationResult.detail` says how it was reached.
 
-    A ``StrEnum``: each member equals its value, so code written against the former status
-    strings (``r.status == "zero command"``, ``r.status.startswith("saturated")``) keeps working.
+    A ``str`` enum: each member compares and hashes equal to its value, so code written against
+    the former status strings (``r.status == "zero command"``, ``r.status.startswith(
+    "saturated")``) keeps working; ``str()`` gives the qualified name
+    (``"AllocationStatus.SCALED"``), JSON the value.
 
     ``SOLVED``        the target is reproduced within the tolerance, minimum effort
     ``SCALED``        saturated: the direction is kept, ``M u = scale * T`` with the largest
