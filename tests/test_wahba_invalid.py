@@ -112,3 +112,33 @@ def test_algebraic_flags_coplanar_references():
     sol = solve_wahba(np.stack([B0[:2], B0[:2]]), np.stack([R0[:2], R0[:2]]),
                       method="algebraic", on_invalid="flag")
     assert not sol.valid.any() and np.all(sol.flags & int(F.COPLANAR))
+
+
+def test_random_hostile_batches_never_raise_and_valid_means_finite_and_agreeing():
+    """Random mixtures of the defects above in one batch: no method raises; every problem
+    marked valid has a finite unit quaternion, and the statistical methods agree on them."""
+    rng = np.random.default_rng(31)
+    nb, n = 400, 4
+    r = rng.normal(size=(nb, n, 3))
+    r /= np.linalg.norm(r, axis=-1, keepdims=True)
+    q = np.array([quat_from_axis_angle(v / np.linalg.norm(v), rng.uniform(0, np.pi))
+                  for v in rng.normal(size=(nb, 3))])
+    b = np.einsum("kij,knj->kni", quat_to_dcm(q), r)
+    w = 10.0 ** (rng.uniform(-2, 2, (nb, n)) + rng.uniform(-300, 300, (nb, 1)))
+    pick = rng.integers(0, 8, (nb, n))
+    b[pick == 1] = 0.0
+    b[pick == 2] = np.nan
+    w[pick == 3] = 0.0
+    w[pick == 4] = -1.0
+    w[pick == 5] = np.inf
+    r[pick == 6] *= 1.5
+    sols = {m: solve_wahba(b, r, w, method=m, on_invalid="flag") for m in METHODS}
+    for m, s in sols.items():
+        v = s.valid
+        assert np.all(np.isfinite(s.q_BN[v])) and np.all(np.isnan(s.q_BN[~v])), m
+        np.testing.assert_allclose(np.linalg.norm(s.q_BN[v], axis=1), 1.0, atol=1e-12)
+        assert 0 < v.sum() < nb, m
+    ok = sols["svd"].valid & sols["quest"].valid & sols["q_method"].valid
+    for m in ("quest", "q_method"):
+        d = quat_angle(quat_error(sols["svd"].q_BN[ok], sols[m].q_BN[ok]))
+        assert d.max() < 1e-7, m

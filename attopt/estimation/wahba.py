@@ -44,7 +44,7 @@ the used vectors are checked; a problem is invalid, with a reason in :class:`Wah
   ``sin(min_angle_rad / 2)``, which for two vectors means they are less than ``min_angle_rad``
   apart);
 * the algebraic method's reference vectors do not span 3D (``COPLANAR``), or QUEST's Newton
-  iteration did not converge (``NO_CONVERGENCE``).
+  iteration did not converge or a solver gave no finite attitude (``NO_CONVERGENCE``).
 
 With ``on_invalid="raise"`` (default) any invalid problem raises :class:`SpecError` naming the
 first one and its reason; with ``on_invalid="flag"`` the solution carries ``valid = False`` and a
@@ -108,7 +108,8 @@ class WahbaFlag(enum.IntFlag):
                                     "unobservable",
             WahbaFlag.COPLANAR: "reference vectors do not span 3D (algebraic method needs three "
                                 "independent directions; use TRIAD or a statistical method)",
-            WahbaFlag.NO_CONVERGENCE: "QUEST Newton iteration did not converge",
+            WahbaFlag.NO_CONVERGENCE: "the solver did not converge (QUEST's Newton iteration) or "
+                                      "gave no finite attitude",
             WahbaFlag.ZERO_VECTOR: "a used vector is the zero vector (no direction)",
         }
         return "; ".join(t for f, t in text.items() if f in self) or "ok"
@@ -710,7 +711,11 @@ def solve_wahba(b_B, r_N, weights=None, *, method: str = "quest", on_invalid: st
         if method in ("triad", "triad_symmetric"):
             fl |= _triad_unobservable(b, r, a, method == "triad_symmetric", min_angle_rad)
         qc, extra = core(b, r, a)
-        qc = quat_positive(qc / np.sqrt(np.sum(qc * qc, -1))[:, None])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            qc = quat_positive(qc / np.sqrt(np.sum(qc * qc, -1))[:, None])
+        nf = ~np.isfinite(qc).all(1)
+        if nf.any():  # never a NaN attitude marked valid
+            extra = extra | np.where(nf, int(WahbaFlag.NO_CONVERGENCE), 0)
         q[sl], flags[sl], obs[sl] = qc, fl | extra, ob
         loss[sl] = _loss(qc, b, r, a) * amax
     return _finish(q, flags, obs, loss, single, method, on_invalid)
