@@ -9,6 +9,7 @@ hardening flags of the flight build (``-std=c99 -Wall -Wextra -Werror -pedantic`
 from __future__ import annotations
 
 import hashlib
+import os
 import shutil
 import subprocess
 import tempfile
@@ -46,13 +47,38 @@ def build_cache_dir() -> Path:
     return d
 
 
+def _includes(src: Path, dirs) -> list:
+    """Headers a source includes with quotes, found in its folder or ``dirs`` (one level, plus
+    what those headers include in turn, bounded)."""
+    import re
+    seen, todo, out = set(), [src], []
+    pat = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.M)
+    for _ in range(64):
+        if not todo:
+            break
+        f = todo.pop()
+        for name in pat.findall(f.read_text(errors="replace")):
+            if name in seen:
+                continue
+            seen.add(name)
+            for d in [f.parent, *dirs]:
+                p = Path(d) / name
+                if p.exists():
+                    out.append(p)
+                    todo.append(p)
+                    break
+    return out
+
+
 def compile_library(sources, *, name: str, out_dir=None, float32: bool = False,
                     optimize: str = "-O2", extra_flags=(), include_dirs=(), cc: str | None = None,
                     strict: bool = True) -> Path:
     """Compile C ``sources`` into a shared library ``lib<name>.so`` and return its path.
 
-    ``out_dir`` defaults to a content-addressed folder under :func:`build_cache_dir` (the same
-    sources and flags are not rebuilt). ``float32`` builds with ``-DATTOPT_FLOAT``.
+    Each object file is cached under :func:`build_cache_dir` by the SHA-256 of its source, the
+    headers it includes and the flags (a large CasADi-generated source is compiled once), the
+    library is linked into ``out_dir`` (default: a cache folder keyed by the objects).
+    ``float32`` builds with ``-DATTOPT_FLOAT``.
     """
     from attopt.codegen import CodegenError
     if not name.isidentifier():
@@ -61,31 +87,42 @@ def compile_library(sources, *, name: str, out_dir=None, float32: bool = False,
     if not srcs:
         raise SpecError("no sources to compile", field="sources")
     cc = find_cc(cc)
-    flags = [*(STRICT_FLAGS if strict else ("-std=c99",)), optimize, "-fPIC", "-shared",
-             *extra_flags]
+    flags = [*(STRICT_FLAGS if strict else ("-std=c99",)), optimize, "-fPIC", *extra_flags]
     if float32:
         flags.append("-DATTOPT_FLOAT")
-    incs = [f"-I{CSRC}", *(f"-I{d}" for d in include_dirs)]
+    dirs = [CSRC, *map(Path, include_dirs)]
+    incs = [f"-I{d}" for d in dirs]
+    objs, h_all = [], hashlib.sha256()
+    cache = build_cache_dir() / "obj"
+    cache.mkdir(parents=True, exist_ok=True)
+    for s in srcs:
+        h = hashlib.sha256(s.read_bytes())
+        for hdr in _includes(s, dirs):
+            h.update(hdr.name.encode())
+            h.update(hdr.read_bytes())
+        h.update(" ".join([cc, *flags]).encode())
+        key = h.hexdigest()[:24]
+        obj = cache / f"{s.stem}-{key}.o"
+        if not obj.exists():
+            tmp = cache / f".{obj.name}.{os.getpid()}.tmp"
+            res = subprocess.run([cc, *flags, *incs, "-c", str(s), "-o", str(tmp)],
+                                 capture_output=True, text=True)
+            if res.returncode != 0:
+                raise CodegenError(f"compiling {s.name} failed:\n{res.stderr[-3000:]}")
+            tmp.replace(obj)
+        objs.append(obj)
+        h_all.update(key.encode())
     if out_dir is None:
-        h = hashlib.sha256()
-        for s in srcs:
-            h.update(s.read_bytes())
-        for d in [CSRC, *map(Path, include_dirs)]:
-            for hdr in sorted(Path(d).glob("*.h")):
-                h.update(hdr.read_bytes())
-        h.update(" ".join([cc, *flags, *incs]).encode())
-        out_dir = build_cache_dir() / f"{name}-{h.hexdigest()[:16]}"
+        out_dir = build_cache_dir() / f"{name}-{h_all.hexdigest()[:16]}"
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     so = out / f"lib{name}.so"
-    if so.exists() and out_dir is not None and so.stat().st_size > 0 and \
-            str(out).startswith(str(build_cache_dir())):
+    if so.exists() and so.stat().st_size > 0 and str(out).startswith(str(build_cache_dir())):
         return so
-    tmp = out / f".lib{name}.so.tmp"
-    res = subprocess.run([cc, *flags, *incs, *map(str, srcs), "-o", str(tmp), "-lm"],
+    tmp = out / f".lib{name}.so.{os.getpid()}.tmp"
+    res = subprocess.run([cc, "-shared", *map(str, objs), "-o", str(tmp), "-lm"],
                          capture_output=True, text=True)
     if res.returncode != 0:
-        raise CodegenError(f"compiling {', '.join(s.name for s in srcs)} failed:\n"
-                           f"{res.stderr[-3000:]}")
+        raise CodegenError(f"linking {name} failed:\n{res.stderr[-3000:]}")
     tmp.replace(so)
     return so

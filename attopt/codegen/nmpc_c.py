@@ -125,7 +125,6 @@ def nmpc_sources(form, *, spec=None, safe_law=None, x_ref=None, u_ref=None, plan
     iq, iw = 0, 4   # q_BN and omega_B blocks lead every plant layout (attopt.dynamics.plant)
     model = _codegen(fns)
     model += "\n/* ---- wrappers with static work arrays (one call at a time) ---- */\n"
-    model += '#include "nmpc_problem.h"\n'
     model += _wrapper(stage, "nmpc_eval_stage", ["x", "u", "p", "xn"],
                       ["A", "B", "d", "r", "Rx", "ru", "Ru", "h", "Hx", "Hu"])
     model += _wrapper(node, "nmpc_eval_node", ["x", "p"], ["re", "Rex", "c", "Cx", "cs", "CSx"])
