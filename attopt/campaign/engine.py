@@ -138,11 +138,21 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _context():
+_PRELOAD = {"slew": ["attopt.problem.loader", "attopt.mpc.slew", "attopt.mpc.slew.guess",
+                     "attopt.dynamics.integrators"],
+            "estimate": ["attopt.scenario.loader", "attopt.scenario.run",
+                         "attopt.scenario.output"],
+            "simulate": ["attopt.scenario.loader", "attopt.simulation.build",
+                         "attopt.simulation.run"]}
+
+
+def _context(kind: str):
+    """``forkserver`` (POSIX) whose server imports the modules of a ``kind`` run once, so each
+    worker forks from a warm interpreter; ``spawn`` elsewhere."""
     methods = multiprocessing.get_all_start_methods()
     if "forkserver" in methods:
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["attopt.campaign.engine"])
+        ctx.set_forkserver_preload(["attopt.campaign.engine"] + _PRELOAD.get(kind, []))
         return ctx
     return multiprocessing.get_context("spawn")  # pragma: no cover - Windows
 
@@ -152,7 +162,7 @@ def _local(campaign, todo, workers, on_record):
         for i in todo:
             on_record(run_one(campaign, i))
         return
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context(),
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context(campaign.kind),
                                 initializer=_init_worker, initargs=(campaign,)) as pool:
         pending = {}
         queue = iter(todo)

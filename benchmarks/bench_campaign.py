@@ -1,0 +1,132 @@
+"""Campaign throughput: runs per minute on 1 and 2 local workers and on a 2-worker Dask
+LocalCluster, and the per-run overhead of the campaign machinery against calling the run
+directly in a loop (issue 10; targets: 2 workers >= 1.8x one worker, overhead <= 5 % of a run).
+
+The campaign: problems/campaign_rw_slew_pd.yaml (closed-loop 60 deg PD slew with a 4-wheel
+pyramid, dispersed inertia, attitude, wheel torque and wheel failures), cut to --duration-s
+simulated seconds (default 100) so a run costs about a second. ``--kind slew`` uses a
+single-axis minimum-time slew solved by IPOPT per run instead.
+
+* direct loop: the drawn documents are prepared first, then the timed loop only validates and
+  flies them (``attopt.campaign.runners.evaluate``): the cost of the runs themselves;
+* ``execute(workers=1)``: the same runs through the campaign machinery (drawing, validation,
+  one atomic JSON + NPZ per run, the table and statistics at the end), in-process;
+  overhead per run = (campaign - direct) / runs;
+* ``execute(workers=2)``: two local worker processes (forkserver, attopt preloaded);
+* ``execute(scheduler=LocalCluster(2 processes, 1 thread each))``: dask.distributed; the
+  cluster start-up is timed apart.
+
+Each figure is the median over --repeats repetitions (wall clock, time.perf_counter); the
+speed-up needs as many free cores as workers: on a shared machine it is a lower bound.
+Run:  python benchmarks/bench_campaign.py [--runs 16] [--repeats 3] [--kind simulate|slew]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+from attopt.campaign import execute, load_campaign
+from attopt.campaign.runners import evaluate, prepare
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def campaign_file(tmp: Path, kind: str, runs: int, duration: float) -> Path:
+    if kind == "slew":
+        data = {"name": "bench_slew", "nominal": str(ROOT / "problems" /
+                                                     "campaign_single_axis_nominal.yaml"),
+                "kind": "slew", "seed": 1, "runs": runs,
+                "dispersions": {"spacecraft.inertia_kg_m2": {
+                    "type": "inertia", "moments_half_width_fraction": [0, 0, 0.2]},
+                    "actuators[0].max_torque_Nm[2]": {"type": "normal",
+                                                      "sigma_fraction": 0.05}}}
+    else:
+        data = yaml.safe_load((ROOT / "problems" / "campaign_rw_slew_pd.yaml").read_text())
+        data["nominal"] = str(ROOT / "problems" / "sim_rw_slew_pd.yaml")
+        data["runs"] = runs
+        data["overrides"].update({"duration_s": duration, "output.settle_s": duration / 2})
+    data["output"] = {"plots": False, "history_points": 200}
+    p = tmp / "bench.yaml"
+    p.write_text(yaml.safe_dump(data, sort_keys=False))
+    return p
+
+
+def timed(fn):
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=16)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--kind", choices=("simulate", "slew"), default="simulate")
+    ap.add_argument("--duration-s", type=float, default=100.0)
+    ap.add_argument("--no-dask", action="store_true")
+    a = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="bench_campaign_"))
+    camp = prepare(load_campaign(campaign_file(tmp, a.kind, a.runs, a.duration_s)))
+    n = a.runs
+    print(f"attopt campaign benchmark: {a.kind}, {n} runs x {a.repeats} repeats; nproc "
+          f"{os.cpu_count()}, load average {os.getloadavg()[0]:.2f}, {platform.processor() or ''}"
+          f" python {platform.python_version()}")
+
+    evaluate(camp, camp.draw(n))       # warm-up (imports, first-call set-up) outside timing
+
+    def direct():
+        draws = [camp.draw(i) for i in range(n)]
+        t = time.perf_counter()
+        for d in draws:
+            evaluate(camp, d)
+        return time.perf_counter() - t
+
+    k = [0]
+
+    def campaign(**kw):
+        k[0] += 1
+        return timed(lambda: execute(camp, tmp / f"out{k[0]}", progress=False, **kw))
+
+    res = {"direct loop": [], "1 worker": [], "2 workers": []}
+    for _ in range(a.repeats):
+        res["direct loop"].append(direct())
+        res["1 worker"].append(campaign(workers=1))
+        res["2 workers"].append(campaign(workers=2))
+    if not a.no_dask:
+        try:
+            from distributed import LocalCluster
+        except ImportError:
+            print("dask.distributed not installed: no cluster figures")
+        else:
+            t0 = time.perf_counter()
+            with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                              dashboard_address=None) as cluster:
+                start = time.perf_counter() - t0
+                res["dask LocalCluster 2"] = [campaign(scheduler=cluster.scheduler_address)
+                                              for _ in range(a.repeats)]
+            print(f"LocalCluster start-up: {start:.2f} s (not in the figures below)")
+    med = {k_: statistics.median(v) for k_, v in res.items()}
+    print(f"{'':22s} {'median s':>9s} {'runs/min':>9s} {'s/run':>8s}   (all repeats, s)")
+    for name, t in med.items():
+        print(f"{name:22s} {t:9.2f} {60 * n / t:9.1f} {t / n:8.3f}   "
+              + " ".join(f"{x:.2f}" for x in res[name]))
+    over = (med["1 worker"] - med["direct loop"]) / n
+    per_run = med["direct loop"] / n
+    print(f"campaign overhead per run: {1e3 * over:.1f} ms = {100 * over / per_run:.1f} % of a "
+          f"run ({1e3 * per_run:.0f} ms)   [target <= 5 %]")
+    print(f"speed-up 2 workers / 1 worker: {med['1 worker'] / med['2 workers']:.2f}x   "
+          "[target >= 1.8x, needs 2 free cores]")
+    if "dask LocalCluster 2" in med:
+        print(f"speed-up dask LocalCluster(2) / 1 worker: "
+              f"{med['1 worker'] / med['dask LocalCluster 2']:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
