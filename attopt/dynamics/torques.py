@@ -31,12 +31,12 @@ def rotor_spin_inertia_B(wheel_specs) -> np.ndarray:
     The plant's ``J`` excludes this term (``h_w`` is the rotors' absolute momentum,
     :mod:`attopt.actuators.wheels`); torques that depend on the whole mass distribution, such as
     the gravity gradient, need ``J + sum I_s a a^T``. Any object with ``axes_B`` (3 x n) and
-    ``spin_inertia_kgm2`` (n,) counts; others (CMG, thrusters...) are ignored.
+    ``spin_inertia_kg_m2`` (n,) counts; others (CMG, thrusters...) are ignored.
     """
     out = np.zeros((3, 3))
     for spec in wheel_specs:
         A = getattr(spec, "axes_B", None)
-        Is = getattr(spec, "spin_inertia_kgm2", None)
+        Is = getattr(spec, "spin_inertia_kg_m2", None)
         if A is None or Is is None:
             continue
         A = np.asarray(A, dtype=float)

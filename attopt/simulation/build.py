@@ -111,7 +111,7 @@ def _problem_dict(m: S.ScenarioFile, data: dict) -> dict:
 
 
 def _plant(problem, env, m: S.ScenarioFile):
-    from attopt.actuators.magnetorquers import MagnetorquerSpec, magnetorquer_part
+    from attopt.actuators.magnetorquers import MagnetorquerArraySpec, magnetorquer_part
     from attopt.dynamics import torques as TQ
     from attopt.dynamics.plant import assemble_plant
     from attopt.problem.build import PART_BUILDERS
@@ -119,7 +119,7 @@ def _plant(problem, env, m: S.ScenarioFile):
     for i, entry in enumerate(problem.actuators):
         spec = entry.spec
         builder, name = PART_BUILDERS[type(spec)]
-        if isinstance(spec, MagnetorquerSpec):
+        if isinstance(spec, MagnetorquerArraySpec):
             fld = env.field if callable(getattr(env.field, "field_function", None)) else None
             kw = {} if fld is None else {"field": fld}
             parts.append(magnetorquer_part(spec, env.orbit, name=name, **kw))
@@ -190,7 +190,7 @@ def _spec(problem, cls):
 def build_simulation(m: S.ScenarioFile, data: dict, source: str) -> SimulationScenario:
     """Validate the closed-loop sections of ``m`` (raw mapping ``data``) into a
     :class:`SimulationScenario`; every error is a :class:`SpecError` naming the field."""
-    from attopt.actuators.magnetorquers import MagnetorquerSpec
+    from attopt.actuators.magnetorquers import MagnetorquerArraySpec
     from attopt.actuators.wheels import WheelArraySpec
     from attopt.problem.loader import problem_from_dict
     from attopt.scenario.loader import (build_environment, build_gyro, build_mekf,
@@ -212,12 +212,12 @@ def build_simulation(m: S.ScenarioFile, data: dict, source: str) -> SimulationSc
     _divides(c.rate_hz, loop_hz, "controller.rate_hz")
     if c.momentum_dumping is not None:
         _divides(c.momentum_dumping.rate_hz, loop_hz, "controller.momentum_dumping.rate_hz")
-        if _spec(problem, MagnetorquerSpec) is None or _spec(problem, WheelArraySpec) is None:
+        if _spec(problem, MagnetorquerArraySpec) is None or _spec(problem, WheelArraySpec) is None:
             raise SpecError("momentum dumping needs magnetorquers and reaction wheels among the "
                             "actuators", field="controller.momentum_dumping")
     kinds = {type(a.spec).__name__ for a in problem.actuators}
     if c.type == "bdot":
-        if _spec(problem, MagnetorquerSpec) is None:
+        if _spec(problem, MagnetorquerArraySpec) is None:
             raise SpecError("B-dot needs magnetorquers among the actuators",
                             field="controller.type")
         if m.manoeuvre.type != "detumble":
@@ -252,7 +252,7 @@ def build_simulation(m: S.ScenarioFile, data: dict, source: str) -> SimulationSc
         fld = f"faults[{i}]"
         if f.type == "actuator_failure":
             names = {"reaction_wheels": "WheelArraySpec", "cmg": "CMGArraySpec",
-                     "magnetorquers": "MagnetorquerSpec", "thrusters": "ThrusterSetSpec"}
+                     "magnetorquers": "MagnetorquerArraySpec", "thrusters": "ThrusterArraySpec"}
             if names[f.actuator] not in kinds:
                 raise SpecError(f"no {f.actuator} among the actuators", field=f"{fld}.actuator")
             spec = next(a.spec for a in problem.actuators
@@ -350,15 +350,15 @@ def _hardware(sc: SimulationScenario):
 def _allocation(sc: SimulationScenario):
     from attopt.actuators.body_torque import BodyTorqueSpec
     from attopt.actuators.cmg import CMGArraySpec
-    from attopt.actuators.magnetorquers import MagnetorquerSpec
-    from attopt.actuators.thrusters import ThrusterSetSpec
+    from attopt.actuators.magnetorquers import MagnetorquerArraySpec
+    from attopt.actuators.thrusters import ThrusterArraySpec
     from attopt.actuators.wheels import WheelArraySpec
     from attopt.simulation.loop import TorqueAllocation
     p = sc.problem
     c = sc.model.controller
     for cls, kind in ((WheelArraySpec, "wheels"), (CMGArraySpec, "cmg"),
-                      (ThrusterSetSpec, "thrusters"), (BodyTorqueSpec, "body_torque"),
-                      (MagnetorquerSpec, "magnetorquers")):
+                      (ThrusterArraySpec, "thrusters"), (BodyTorqueSpec, "body_torque"),
+                      (MagnetorquerArraySpec, "magnetorquers")):
         spec = _spec(p, cls)
         if spec is not None:
             if kind == "wheels" and c.allocator == "pinv":
@@ -371,7 +371,7 @@ def make_loop(sc: SimulationScenario, solution=None):
     """The :class:`~attopt.simulation.loop.ClosedLoop` of a scenario, with fresh controllers,
     navigation and hardware. ``solution``: the slew solution a ``slew_tracking`` controller
     tracks (solved from ``sc.problem`` if not given)."""
-    from attopt.actuators.magnetorquers import MagnetorquerSpec
+    from attopt.actuators.magnetorquers import MagnetorquerArraySpec
     from attopt.actuators.wheels import WheelArraySpec
     from attopt.dynamics.quaternion import quat_mul
     from attopt.sensors.base import small_rotation_quat
@@ -383,7 +383,7 @@ def make_loop(sc: SimulationScenario, solution=None):
     rng = np.random.default_rng(sc.seed)
     guidance = _guidance(sc)
     wheels = _spec(sc.problem, WheelArraySpec)
-    mtq = _spec(sc.problem, MagnetorquerSpec)
+    mtq = _spec(sc.problem, MagnetorquerArraySpec)
     J = np.asarray(sc.problem.body.inertia_B, dtype=float)
     ctrls = []
     if c.type == "pd":

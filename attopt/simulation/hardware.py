@@ -35,7 +35,7 @@ class ActuatorHardware:
     Attributes
     ----------
     name, block : part name and its input-block name (``tau_w``, ``m``, ``F``, ...)
-    spec : the actuator spec (``WheelArraySpec``, ``ThrusterSetSpec``, ...)
+    spec : the actuator spec (``WheelArraySpec``, ``ThrusterArraySpec``, ...)
     lower, upper : input box bounds (input unit)
     delay_samples : command delay in loop periods (>= 0)
     lsb : quantisation step (input unit, 0 = none; scalar or per actuator)

@@ -147,13 +147,30 @@ class SimulationRun:
         return self.u[:, self.plant.u_layout[name]]
 
 
-class _FieldOnly:
-    """The part of an environment snapshot magnetic laws use under perfect navigation."""
+class _LazyEnvironment:
+    """The environment at ``t``, evaluated on first use (most loop periods need none: the
+    sensors sample slower than the loop) -- ``snapshot()`` or the field alone (``B_N``)."""
 
-    __slots__ = ("B_N",)
+    __slots__ = ("env", "t", "full", "field", "_snap", "_B")
 
-    def __init__(self, B_N):
-        self.B_N = B_N
+    def __init__(self, env, t, full, field):
+        self.env, self.t, self.full, self.field = env, t, full, field
+        self._snap = self._B = None
+
+    def snapshot(self):
+        if self._snap is None and self.env is not None:
+            self._snap = self.env.at(self.t)
+        return self._snap
+
+    @property
+    def B_N(self):
+        if self._B is None and self.env is not None:
+            if self._snap is not None:
+                self._B = self._snap.B_N
+            else:
+                r_N, _ = self.env.orbit.state(self.t)
+                self._B = self.env.field.field_N(r_N, self.t)
+        return self._B
 
 
 def _angle(q_a, q_b):
@@ -231,13 +248,7 @@ class ClosedLoop:
         sub = self.truth.substeps
         for k in range(K + 1):
             t = k * self.dt_s
-            env_now = None
-            if self.environment is not None:
-                if self._full_env:
-                    env_now = self.environment.at(t)
-                elif self._field_only:
-                    r_N, _ = self.environment.orbit.state(t)
-                    env_now = _FieldOnly(self.environment.field.field_N(r_N, t))
+            env_now = _LazyEnvironment(self.environment, t, self._full_env, self._field_only)
             est = self.navigation.estimate(t, x, env_now)
             while pending and pending[0][0] <= t + 1e-12:
                 _, part, idx = pending.pop(0)

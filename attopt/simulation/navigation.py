@@ -41,7 +41,8 @@ class TruthNavigation:
     def estimate(self, t_s, x, env_now) -> Estimate:
         xl = self.plant.x_layout
         q, w = x[xl["q_BN"]], x[xl["omega_B"]]
-        B = None if env_now is None else quat_rotate_to_body(q, np.asarray(env_now.B_N))
+        B_N = None if env_now is None else env_now.B_N
+        B = None if B_N is None else quat_rotate_to_body(q, np.asarray(B_N))
         return Estimate(t_s, q.copy(), w.copy(), _actuator_states(self.plant, x), B, x.copy())
 
     def sigma_att_rad(self):
@@ -118,7 +119,7 @@ class MEKFNavigation:
                 if self._in_outage(name, t_s):
                     st["in_outage"] += 1
                     continue
-                meas = s.measure(t_s, q, w, env_now, self.rng)
+                meas = s.measure(t_s, q, w, env_now.snapshot(), self.rng)
                 if not bool(np.all(meas.valid)):
                     continue
                 st["valid"] += 1
