@@ -124,3 +124,24 @@ def test_status_enum_compat_with_former_strings():
     assert z.status is AllocationStatus.ZERO_COMMAND and z.status == "zero command"
     ok = alloc.allocate([0.01, 0, 0])
     assert ok.status == "solved" and ok.detail == "solved (pseudo-inverse inside limits)"
+
+
+def test_random_directions_any_magnitude_against_lp():
+    """Random directions d at magnitudes 1e-300 .. 1e300: the achieved torque is HiGHS's
+    largest admissible multiple of d (independent LP on the unit direction), the reported
+    scale is that length over the magnitude, and max_scale agrees."""
+    alloc = WheelAllocator(PYR)
+    rng = np.random.default_rng(4)
+    for d in rng.normal(size=(8, 3)):
+        d /= np.linalg.norm(d)
+        reach = _lp_max_scale(d)              # |d| = 1 is beyond reach: reach < 1
+        assert reach < 1
+        for mag in (1e-300, 1e-5, 1.0, 1e5, 1e150, 1e300):
+            r = alloc.allocate(d * mag)
+            if mag * 1.0 <= reach:
+                assert r.feasible and r.scale == 1.0
+                continue
+            assert r.status is AllocationStatus.SCALED
+            np.testing.assert_allclose(r.achieved, reach * d, atol=1e-9)
+            assert r.scale * mag == pytest.approx(reach, rel=1e-8)
+            assert alloc.qp.max_scale(d * mag) * mag == pytest.approx(reach, rel=1e-8)

@@ -188,8 +188,11 @@ class QPAllocator:
         """Largest ``s in [0, 1]`` with ``M u = s T`` for some admissible ``u`` (stage 1);
         any finite ``T`` (an exact tiny value for a huge command)."""
         T = np.asarray(target, dtype=float)
-        if T.shape != (self.k,) or not np.all(np.isfinite(T)):
-            raise DimensionError(f"target must be {self.k} finite numbers", field="target")
+        if T.shape != (self.k,):
+            raise DimensionError(f"target must have {self.k} components, got shape {T.shape}",
+                                 field="target")
+        if not np.all(np.isfinite(T)):
+            raise NonFiniteError(f"target is not finite: {T.tolist()}")
         Tn, tsc = _normalise(T)
         if tsc == 0.0:
             return 1.0
