@@ -15,8 +15,8 @@ Scaling (fixed at construction, from the *nominal* limits):
   and OSQP); per-call limits are scaled by the same ``d``.
 
 Target scaling (per call, so that any finite command can be handled): with ``m = max_j |T_j|``,
-``tau = 2^e`` (the power of two of ``m``) when ``m`` is outside ``[1e-150, 1e150]``, else
-``tau = 1``; ``T^ = T / tau`` (exact). Stage 1 (closed form, :mod:`.geometry`) gives
+``tau = 2^(e-1)`` where ``m = f 2^e``, ``f in [0.5, 1)`` (``frexp``; so ``m / tau in [1, 2)``)
+when ``m`` is outside ``(1e-150, 1e150)``, else ``tau = 1``; ``T^ = T / tau`` (exact). Stage 1 (closed form, :mod:`.geometry`) gives
 ``g = min(tau, min_c h(c) / c.T^)``, the effective target is ``t = g T^`` (``= T`` when
 feasible) and the reported scale is ``s = g / tau``.
 
