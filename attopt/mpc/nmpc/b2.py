@@ -30,7 +30,7 @@ B2_PLANT_SUBSTEPS = 10
 
 def b2_plant():
     """The B2 plant (state ``[q_BN, omega_B, h_w]``, input ``tau_w``)."""
-    wheels = WheelArraySpec(axes_B=B2_AXES, spin_inertia_kgm2=0.01, max_torque_Nm=0.1,
+    wheels = WheelArraySpec(axes_B=B2_AXES, spin_inertia_kg_m2=0.01, max_torque_Nm=0.1,
                             max_momentum_Nms=2.0)
     return assemble_plant(RigidBodySpec(B2_INERTIA), [wheel_part(wheels)])
 

@@ -82,7 +82,7 @@ class DenseEngine:
             bu = np.concatenate([data.ubv, ubA])
             bl = np.concatenate([data.lbv, lbA])
             v, _, flag, info = self._daqp(data.H, g, data.L, bu, bl, self._sense,
-                                          iter_limit=self.iter_limit)
+                                          iter_limit=self.iter_limit, primal_tol=1e-10)
             return v, flag >= 1, f"daqp exitflag {flag}", int(info.get("iterations", 0))
         qps = self._qps
         fin_u, fin_l = np.isfinite(ubA), np.isfinite(lbA)
@@ -107,7 +107,8 @@ class DenseEngine:
         dU = v[:N * nu]
         zeta = np.concatenate([dx0, dU, [1.0]])
         dX = data.G @ zeta
-        kkt = max(float(np.max(np.abs(data.H @ v), initial=0.0)), data.d_max,
+        NU = N * nu  # stationarity of the step variables (the slacks are absolute, not steps)
+        kkt = max(float(np.max(np.abs(data.H[:NU, :NU] @ dU), initial=0.0)), data.d_max,
                   float(np.max(np.abs(dx0), initial=0.0)), data.viol)
         return QPStep(dX, dU.reshape(N, nu), v[N * nu:].reshape(N, ns), ok, detail, kkt, it)
 

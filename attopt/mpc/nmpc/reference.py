@@ -71,9 +71,11 @@ class AttitudeReference:
 class TrajectoryReference:
     """A tabulated trajectory: node times ``t_s`` (K+1,), states ``X`` (K+1, n_x) and inputs
     ``U`` (K, n_u) held on each interval (zero-order hold), shifted by ``t0_s`` (the controller
-    time at which the trajectory starts). States are interpolated linearly between nodes
-    (quaternions renormalised), inputs taken from the interval containing ``t``; before the
-    start the first state is held, after the end the last state with zero input."""
+    time at which the trajectory starts). Between nodes the attitude is the cubic Hermite
+    interpolant of ``q`` with the end slopes ``qdot = 1/2 q (x) [omega_B, 0]`` (renormalised),
+    the other states are interpolated linearly; inputs are taken from the interval containing
+    ``t``; before the start the first state is held, after the end the last state with zero
+    input."""
 
     t_s: np.ndarray
     X: np.ndarray
@@ -116,7 +118,13 @@ class TrajectoryReference:
         i = np.clip(np.searchsorted(tn, tc, side="right") - 1, 0, tn.size - 2)
         a = ((tc - tn[i]) / (tn[i + 1] - tn[i]))[:, None]
         X = (1 - a) * self.X[i] + a * self.X[i + 1]
-        q = X[:, :4]
+        h = (tn[i + 1] - tn[i])[:, None]
+        q0, q1 = self.X[i, :4], self.X[i + 1, :4]
+        d0 = 0.5 * quat_mul(q0, np.hstack([self.X[i, 4:7], np.zeros((i.size, 1))]))
+        d1 = 0.5 * quat_mul(q1, np.hstack([self.X[i + 1, 4:7], np.zeros((i.size, 1))]))
+        a2, a3 = a * a, a * a * a
+        q = ((2 * a3 - 3 * a2 + 1) * q0 + (a3 - 2 * a2 + a) * h * d0 + (-2 * a3 + 3 * a2) * q1
+             + (a3 - a2) * h * d1)
         X[:, :4] = q / np.linalg.norm(q, axis=1, keepdims=True)
         # inputs: the interval containing t (a node time belongs to the interval it starts)
         j = np.searchsorted(tn, t + 1e-9 * max(1.0, abs(tn[-1])), side="right") - 1

@@ -52,9 +52,10 @@ Apply ``u = clip(ubar_0 + du_0, u_lo, u_up)``. The full step updates the iterate
 x_N``; ``ubar'_k = u_{k+1}`` (k = 0..N-2), ``ubar'_{N-1} = u_{N-1}``; parameters re-sampled at
 ``t0 + dt``. First step: ``xbar_k = x0``, ``ubar_k = u_ref(t_k)``.
 
-**KKT residual** reported: ``max(|H v|_inf, max_k |d_k|_inf, |dx0|_inf, hard violation at z)``
-(at the linearisation point, with the QP's multipliers the stationarity residual equals
-``-H v``); it vanishes exactly at a KKT point of the NLP. The Gauss-Newton SQP repeats
+**KKT residual** reported: ``max(|H_U dU|_inf, max_k |d_k|_inf, |dx0|_inf, hard violation at
+z)`` (at the linearisation point, with the QP's multipliers the stationarity residual of the
+step variables equals ``-H_U dU``; the slacks ``s`` are absolute variables, not steps); it
+vanishes at a KKT point of the NLP. The Gauss-Newton SQP repeats
 preparation + feedback with the same ``x0`` (no shift) until it is below ``spec.tolerance``.
 
 The sparse backends (HPIPM, OSQP) solve the same QP without condensing,
