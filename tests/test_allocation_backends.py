@@ -145,3 +145,17 @@ def test_random_directions_any_magnitude_against_lp():
             np.testing.assert_allclose(r.achieved, reach * d, atol=1e-9)
             assert r.scale * mag == pytest.approx(reach, rel=1e-8)
             assert alloc.qp.max_scale(d * mag) * mag == pytest.approx(reach, rel=1e-8)
+
+
+def test_fallback_reports_the_scale_it_achieves():
+    """A failing backend: the clipped pseudo-inverse is returned and its scale is what it
+    gives along T (was 0 while 0.23 N m were achieved)."""
+    from attopt.mpc.allocation.qp import QPOutcome
+    alloc = WheelAllocator(PYR, shortcuts=False)
+    alloc.qp.backend.solve = lambda *a, **k: QPOutcome(None, False, 0, "broken")
+    r = alloc.allocate([1e100, 0.0, 0.0])
+    assert r.status is AllocationStatus.FALLBACK
+    u_ref = np.clip(-PYR.pinv() @ [1.0, 0, 0] * 1e100, -0.1, 0.1)   # all four at the limit
+    np.testing.assert_allclose(r.u, u_ref)
+    assert r.scale * 1e100 == pytest.approx((M @ u_ref)[0], rel=1e-12)
+    assert r.scale * 1e100 == pytest.approx(X_MAX, rel=1e-12)

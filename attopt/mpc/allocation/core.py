@@ -407,8 +407,10 @@ class QPAllocator:
     def _fallback(self, T, Tn, tsc, lo, hi, why, it, t0):
         u = self.pinv_clipped(T, lower=lo, upper=hi)
         u = np.where(np.isfinite(u), u, 0.0)
-        return self._result(u, T, Tn, tsc, 0.0, _S.FALLBACK,
-                            f"fallback: clipped pseudo-inverse ({why})", it, t0)
+        a = self.M @ u
+        s = float(np.clip((a @ Tn) / (Tn @ Tn) / tsc, 0.0, 1.0))  # achieved, along T
+        return self._result(u, T, Tn, tsc, s * tsc, _S.FALLBACK,
+                            f"fallback: clipped pseudo-inverse ({why})", it, t0, a)
 
     # ------------------------------------------------------------------ results
     def _accept(self, found, T, Tn, tsc, g, Te, it, t0):

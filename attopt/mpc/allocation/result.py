@@ -74,7 +74,8 @@ class AllocationResult:
     achieved : ``M u`` (k,), what the commands produce (N m in B; thrusters with force: 6)
     target : the commanded ``T`` (k,)
     scale : the ``s`` of the direction-preserving formulation (1 when feasible): the achieved
-        ``|M u| / |T|`` along ``T``. For huge commands it is tiny but exact (e.g. 2.3e-201 for
+        ``|M u| / |T|`` along ``T`` (for ``LEAST_ERROR`` and ``FALLBACK`` the component of
+        ``M u`` along ``T`` over ``|T|``, clipped to [0, 1]). For huge commands it is tiny but exact (e.g. 2.3e-201 for
         ``|T| = 1e200`` N m); it can underflow to a subnormal near the float range
         (``|T| > ~1e300``), never to a wrong value.
     error : ``|achieved - target|`` (2-norm, units of ``target``)
