@@ -12,8 +12,11 @@
 #include "at_io.h"
 #include "attopt_flight.h"
 
-static uint32_t rng_state = 2463534242u;
+
 static int failures = 0;
+
+#if defined(ATTOPT_HAS_MEKF) || defined(ATTOPT_HAS_ALLOC)
+static uint32_t rng_state = 2463534242u;
 
 static uint32_t xorshift32(void)
 {
@@ -30,6 +33,8 @@ static at_real uni(at_real a, at_real b)
 {
     return a + (b - a) * (at_real)((double)xorshift32() / 4294967296.0);
 }
+
+#endif
 
 static void put_str(const char *s)
 {
