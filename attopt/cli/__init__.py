@@ -22,7 +22,7 @@ import sys
 from attopt.errors import AttoptError, NonFiniteError, SolverFailed, VerificationFailed
 
 COMMAND_MODULES = ("attopt.cli.solve", "attopt.cli.check", "attopt.cli.estimate", "attopt.cli.campaign",
-                   "attopt.cli.simulate")
+                   "attopt.cli.simulate", "attopt.cli.codegen")
 
 EXIT_OK = 0
 EXIT_SOLVER = 1      # solver failed, solution did not verify, or a computation went non-finite
