@@ -3,7 +3,7 @@ detumbling by simulation, and the two momentum-dumping laws."""
 import numpy as np
 import pytest
 
-from attopt.actuators.magnetorquers import (MagnetorquerSpec, bdot_bang_bang, bdot_law,
+from attopt.actuators.magnetorquers import (MagnetorquerArraySpec, bdot_bang_bang, bdot_law,
                                             cross_product_law, dumping_proportional_law,
                                             dumping_sign_law, field_body, hybrid_law,
                                             magnetorquer_part, two_axis_law)
@@ -22,7 +22,7 @@ def _rand_q():
 
 
 def test_part_matches_numeric_twin_along_the_orbit():
-    spec = MagnetorquerSpec([1.0, 1.5, 2.0])
+    spec = MagnetorquerArraySpec([1.0, 1.5, 2.0])
     part = magnetorquer_part(spec, ORBIT)
     assert part.inputs[0].upper == (1.0, 1.5, 2.0)
     for _ in range(10):
@@ -41,10 +41,10 @@ def test_torque_is_m_cross_B_with_the_field_in_body_axes():
     R^T B_N with R = scipy's Rotation.from_quat(q_BN) (CONVENTIONS.md)."""
     from scipy.spatial.transform import Rotation
 
-    spec = MagnetorquerSpec(2.0)
+    spec = MagnetorquerArraySpec(2.0)
     np.testing.assert_allclose(spec.torque_B([1.0, 0, 0], [0, 3e-5, 0]), [0, 0, 3e-5])
     # a skewed coil set: m_B = C d
-    skewed = MagnetorquerSpec(2.0, axes_B=[[1, 0, 0], [0, 1, 1], [0, 0, 1]])
+    skewed = MagnetorquerArraySpec(2.0, axes_B=[[1, 0, 0], [0, 1, 1], [0, 0, 1]])
     np.testing.assert_allclose(skewed.dipole_B([0, 0, 1.0]), [0, 1 / np.sqrt(2), 1 / np.sqrt(2)])
     part = magnetorquer_part(spec, ORBIT)
     field = TiltedDipole()
@@ -61,7 +61,7 @@ def test_field_model_without_symbolic_form_refused_for_the_part():
     from attopt.environment.magnetic_field import IGRFField
 
     with pytest.raises(SpecError, match="field_function") as e:
-        magnetorquer_part(MagnetorquerSpec(1.0), ORBIT, IGRFField())
+        magnetorquer_part(MagnetorquerArraySpec(1.0), ORBIT, IGRFField())
     assert e.value.field == "field"
 
 
@@ -76,18 +76,18 @@ def test_bad_law_inputs_refused():
 
 def test_bad_specs():
     with pytest.raises(SpecError) as e:
-        MagnetorquerSpec([1.0, -1.0, 1.0])
+        MagnetorquerArraySpec([1.0, -1.0, 1.0])
     assert e.value.field == "max_dipole_Am2"
     with pytest.raises(SpecError) as e:
-        MagnetorquerSpec(1.0, axes_B=[[1, 0], [0, 1], [0, 0]])
+        MagnetorquerArraySpec(1.0, axes_B=[[1, 0], [0, 1], [0, 0]])
     assert e.value.field == "axes_B"
     with pytest.raises(SpecError) as e:
-        MagnetorquerSpec([1.0, np.nan, 1.0])
+        MagnetorquerArraySpec([1.0, np.nan, 1.0])
     assert e.value.field == "max_dipole_Am2"
     with pytest.raises(SpecError) as e:
-        MagnetorquerSpec(1.0, axes_B=[[1, 0, 0], [0, 1, 0], [0, 0, 0]])  # zero-length coil axis
+        MagnetorquerArraySpec(1.0, axes_B=[[1, 0, 0], [0, 1, 0], [0, 0, 0]])  # zero-length coil axis
     assert e.value.field == "axes_B"
-    two = MagnetorquerSpec(1.0, axes_B=[[1, 0], [0, 1], [0, 0]], require_three_axis=False)
+    two = MagnetorquerArraySpec(1.0, axes_B=[[1, 0], [0, 1], [0, 0]], require_three_axis=False)
     assert two.n == 2
 
 
@@ -143,7 +143,7 @@ def test_hybrid_law_is_exact_and_is_the_notes_matrix():
 def _detumble(law, w0, tf=1000.0, dt=2.0):
     """Fixed-step RK4 (zero-order hold of the dipole over each 2 s step) of a tumbling body."""
     J = np.diag([0.2, 0.25, 0.3])
-    spec = MagnetorquerSpec(1.0)
+    spec = MagnetorquerArraySpec(1.0)
     field = TiltedDipole()
 
     def B_N(t):
@@ -187,10 +187,10 @@ def test_bdot_detumbles(which):
 
 
 def test_dumping_laws_sign_disturbs_proportional_does_not():
-    wheels = WheelArraySpec.pyramid4(spin_inertia_kgm2=0.02, max_torque_Nm=0.1,
+    wheels = WheelArraySpec.pyramid4(spin_inertia_kg_m2=0.02, max_torque_Nm=0.1,
                                      max_momentum_Nms=2.0)
     A = wheels.axes_B
-    mtq = MagnetorquerSpec(20.0)
+    mtq = MagnetorquerArraySpec(20.0)
     grew_sign, disturbed_sign = 0, 0
     for _ in range(200):
         h_w, B = RNG.normal(size=4) * 0.3, RNG.normal(size=3) * 3e-5
@@ -209,9 +209,9 @@ def test_dumping_laws_sign_disturbs_proportional_does_not():
 
 def test_proportional_dumping_along_an_orbit():
     """Wheel momentum removed through the magnetic torque over one orbit, body undisturbed."""
-    wheels = WheelArraySpec.orthogonal3(spin_inertia_kgm2=0.02, max_torque_Nm=0.1,
+    wheels = WheelArraySpec.orthogonal3(spin_inertia_kg_m2=0.02, max_torque_Nm=0.1,
                                         max_momentum_Nms=2.0)
-    mtq = MagnetorquerSpec(10.0)
+    mtq = MagnetorquerArraySpec(10.0)
     q = np.array([0, 0, 0, 1.0])
     h = np.array([0.3, -0.2, 0.25])
     n0 = np.linalg.norm(h)

@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from attopt.actuators.thrusters import (G0, PWPFModulator, ThrusterSetSpec, firing_arc_efficiency,
+from attopt.actuators.thrusters import (G0, PWPFModulator, ThrusterArraySpec, firing_arc_efficiency,
                                         generalized_inverse, positive_null_vector, pwm_on_times,
                                         spin_pulse_impulse, thruster_part)
 from attopt.errors import DimensionError, NonFiniteError, SpecError
 
 
 def couples12(L=0.5, fmax=1.0):
-    return ThrusterSetSpec.couples12(L, fmax, isp_s=70.0)
+    return ThrusterArraySpec.couples12(L, fmax, isp_s=70.0)
 
 
 def notes_R(l=0.8, x=1.2, alpha=np.deg2rad(30)):
@@ -30,7 +30,7 @@ def test_couples_preset_by_hand():
 
 
 def test_torque_matrix_is_r_cross_f_about_the_centre_of_mass():
-    spec = ThrusterSetSpec([[1.0, -1.0, 0, 0], [0, 0, 1.0, -1.0], [0, 0, 0.2, 0.2]],
+    spec = ThrusterArraySpec([[1.0, -1.0, 0, 0], [0, 0, 1.0, -1.0], [0, 0, 0.2, 0.2]],
                            [[0, 0, 1, -1], [1, -1, 0, 0], [0, 0, 0, 0]], 2.0,
                            require_three_axis=False, com_B=[0, 0, 0.2])
     for i in range(4):
@@ -69,19 +69,19 @@ def test_generalized_inverse_on_geometry_and_propellant():
 def test_sets_that_cannot_push_every_way_are_refused():
     # three thrusters, all pushing +z at three points: rank 2 torque matrix
     with pytest.raises(SpecError, match="rank 2") as e:
-        ThrusterSetSpec([[1, -1, 0], [0, 0, 1], [0, 0, 0]], [[0, 0, 0], [0, 0, 0], [1, 1, 1]], 1.0)
+        ThrusterArraySpec([[1, -1, 0], [0, 0, 1], [0, 0, 0]], [[0, 0, 0], [0, 0, 0], [1, 1, 1]], 1.0)
     assert "directions_B" in e.value.field
     # rank 3 but one-sided: no positive null vector
     with pytest.raises(SpecError, match="non-negative"):
-        ThrusterSetSpec(np.eye(3), [[0, 1, 0], [0, 0, 1], [1, 0, 0]], 1.0)
+        ThrusterArraySpec(np.eye(3), [[0, 1, 0], [0, 0, 1], [1, 0, 0]], 1.0)
     with pytest.raises(SpecError) as e:
-        ThrusterSetSpec(np.zeros((3, 2)), [[1, 0], [0, 0], [0, 0]], 1.0)
+        ThrusterArraySpec(np.zeros((3, 2)), [[1, 0], [0, 0], [0, 0]], 1.0)
     assert e.value.field == "directions_B"  # zero-length direction
     with pytest.raises(SpecError) as e:
-        ThrusterSetSpec(couples12().positions_B, couples12().directions_B, -1.0)
+        ThrusterArraySpec(couples12().positions_B, couples12().directions_B, -1.0)
     assert e.value.field == "max_thrust_N"
     with pytest.raises(SpecError) as e:
-        ThrusterSetSpec(couples12().positions_B, couples12().directions_B, 1.0, isp_s=np.nan)
+        ThrusterArraySpec(couples12().positions_B, couples12().directions_B, 1.0, isp_s=np.nan)
     assert e.value.field == "isp_s"
 
 
@@ -100,7 +100,7 @@ def test_pwm_delivers_the_mean_impulse_and_quantises_to_the_impulse_bit():
     ton = pwm_on_times([0.25, 0.04, 0.12, 2.0], 1.0, 0.1, min_on_time_s=0.02)
     np.testing.assert_allclose(ton, [0.025, 0.0, 0.02, 0.1])
     # MIB = F_max * t_min
-    spec = ThrusterSetSpec(couples12().positions_B, couples12().directions_B, 2.0,
+    spec = ThrusterArraySpec(couples12().positions_B, couples12().directions_B, 2.0,
                            min_impulse_bit_Ns=0.01)
     np.testing.assert_allclose(spec.min_on_time_s, 0.005)
 

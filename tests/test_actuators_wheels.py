@@ -13,7 +13,7 @@ from attopt.dynamics.plant import assemble_plant
 from attopt.dynamics.rigid_body import RigidBodySpec
 from attopt.errors import InfeasibleError, SpecError
 
-LIM = dict(spin_inertia_kgm2=0.02, max_torque_Nm=0.1, max_momentum_Nms=2.0)
+LIM = dict(spin_inertia_kg_m2=0.02, max_torque_Nm=0.1, max_momentum_Nms=2.0)
 R3 = np.sqrt(3.0)
 
 
@@ -133,7 +133,7 @@ def test_failure_that_loses_an_axis_is_reported():
     (dict(axes_B=[[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]]), "axes_B"),   # zero-length 4th
     (dict(axes_B=np.eye(3), max_torque_Nm=[0.1, -0.1, 0.1]), "max_torque_Nm"),
     (dict(axes_B=np.eye(3), max_momentum_Nms=0.0), "max_momentum_Nms"),
-    (dict(axes_B=np.eye(3), spin_inertia_kgm2=np.nan), "spin_inertia_kgm2"),
+    (dict(axes_B=np.eye(3), spin_inertia_kg_m2=np.nan), "spin_inertia_kg_m2"),
     (dict(axes_B=[[1, 0], [0, 1], [0, 0]]), "axes_B"),                      # too few wheels
     (dict(axes_B=[[1, 0, 1], [0, 1, 1], [0, 0, 0]]), "axes_B"),             # coplanar
     (dict(axes_B=np.eye(3), bias_momentum_Nms=3.0), "bias_momentum_Nms"),
@@ -183,7 +183,7 @@ def test_single_momentum_wheel_accepted_only_on_purpose():
 def test_torque_speed_characteristic():
     spec = WheelArraySpec.orthogonal3(**{**LIM, "max_momentum_Nms": 20.0},
                                       saturation_speed_rad_s=600.0, knee_speed_rad_s=400.0)
-    I = LIM["spin_inertia_kgm2"]
+    I = LIM["spin_inertia_kg_m2"]
     speeds = np.array([100.0, 500.0, 650.0])  # below knee, on the slope, beyond saturation
     lo, hi = spec.torque_bounds(speeds * I, np.zeros(3))
     np.testing.assert_allclose(hi, [0.1, 0.1 * (600 - 500) / 200, 0.0])
@@ -252,7 +252,7 @@ def test_friction_spins_the_wheel_down_at_the_closed_form_rate(kind):
     Jz, Is, Om0 = 2.0, 0.02, 100.0
     fric = dict(viscous_friction_Nms=1e-4) if kind == "viscous" else dict(
         coulomb_friction_Nm=2e-3, coulomb_smoothing_rad_s=0.1)
-    spec = WheelArraySpec(axes_B=[0, 0, 1], spin_inertia_kgm2=Is, max_torque_Nm=0.1,
+    spec = WheelArraySpec(axes_B=[0, 0, 1], spin_inertia_kg_m2=Is, max_torque_Nm=0.1,
                           max_momentum_Nms=5.0, require_three_axis=False, **fric)
     plant = assemble_plant(RigidBodySpec(np.diag([3.0, 2.5, Jz])), [wheel_part(spec)])
     x0 = np.r_[0, 0, 0, 1.0, 0, 0, 0, Is * Om0]
@@ -271,7 +271,7 @@ def test_energy_balance_equals_motor_work():
     J = RigidBodySpec(np.diag([10.0, 12.0, 8.0]))
     spec = WheelArraySpec.orthogonal3_skew1(**LIM)
     plant = assemble_plant(J, [wheel_part(spec)])
-    Is = spec.spin_inertia_kgm2
+    Is = spec.spin_inertia_kg_m2
     u = np.array([0.03, -0.05, 0.02, 0.04])
 
     def energy(x):

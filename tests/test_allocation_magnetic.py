@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog, minimize
 
-from attopt.actuators.magnetorquers import MagnetorquerSpec, cross_product_law, hybrid_law
+from attopt.actuators.magnetorquers import MagnetorquerArraySpec, cross_product_law, hybrid_law
 from attopt.actuators.wheels import WheelArraySpec
 from attopt.mpc.allocation import MagneticAllocator
 
@@ -12,7 +12,7 @@ RNG = np.random.default_rng(11)
 
 
 def test_magnetorquers_alone_give_the_cross_product_law():
-    alloc = MagneticAllocator(MagnetorquerSpec(50.0))
+    alloc = MagneticAllocator(MagnetorquerArraySpec(50.0))
     for _ in range(15):
         B, T = RNG.normal(size=3) * 3e-5, RNG.normal(size=3) * 2e-4
         r = alloc.allocate(T, B)
@@ -31,7 +31,7 @@ def test_magnetorquers_alone_give_the_cross_product_law():
 
 
 def test_dipole_limits_respected_and_better_than_scaling_the_law():
-    spec = MagnetorquerSpec(1.0)
+    spec = MagnetorquerArraySpec(1.0)
     alloc = MagneticAllocator(spec)
     for _ in range(15):
         B, T = RNG.normal(size=3) * 3e-5, RNG.normal(size=3) * 2e-4
@@ -42,8 +42,8 @@ def test_dipole_limits_respected_and_better_than_scaling_the_law():
 
 
 def test_two_coils_plus_z_wheel_is_the_notes_hybrid_law():
-    mtq = MagnetorquerSpec(100.0, axes_B=[[1, 0], [0, 1], [0, 0]], require_three_axis=False)
-    wheel = WheelArraySpec(axes_B=[0, 0, 1], spin_inertia_kgm2=0.01, max_torque_Nm=1.0,
+    mtq = MagnetorquerArraySpec(100.0, axes_B=[[1, 0], [0, 1], [0, 0]], require_three_axis=False)
+    wheel = WheelArraySpec(axes_B=[0, 0, 1], spin_inertia_kg_m2=0.01, max_torque_Nm=1.0,
                            max_momentum_Nms=1.0, require_three_axis=False)
     alloc = MagneticAllocator(mtq, wheel)
     used = 0
@@ -64,8 +64,8 @@ def test_two_coils_plus_z_wheel_is_the_notes_hybrid_law():
 def test_coils_with_a_pyramid_are_exact_and_within_limits():
     """Against independent references: SLSQP for the weighted minimum effort when feasible,
     an LP for the largest feasible scale when not."""
-    mtq = MagnetorquerSpec(5.0)
-    wheels = WheelArraySpec.pyramid4(spin_inertia_kgm2=0.01, max_torque_Nm=0.01,
+    mtq = MagnetorquerArraySpec(5.0)
+    wheels = WheelArraySpec.pyramid4(spin_inertia_kg_m2=0.01, max_torque_Nm=0.01,
                                      max_momentum_Nms=1.0)
     alloc = MagneticAllocator(mtq, wheels)
     lim = np.r_[np.full(3, 5.0), np.full(4, 0.01)]

@@ -6,12 +6,12 @@ from scipy.optimize import linprog
 
 from attopt.actuators.thrusters import G0
 from attopt.mpc.allocation import Saturation, ThrusterAllocator, ThrusterEffort
-from attopt.actuators.thrusters import ThrusterSetSpec
+from attopt.actuators.thrusters import ThrusterArraySpec
 from attopt.errors import DimensionError, SpecError
 
 
 def couples12(L=0.5, fmax=1.0):
-    return ThrusterSetSpec.couples12(L, fmax, isp_s=70.0)
+    return ThrusterArraySpec.couples12(L, fmax, isp_s=70.0)
 
 
 def test_non_negative_thrusts_reproduce_torque_with_min_propellant():

@@ -11,14 +11,14 @@ from attopt.mpc.allocation import (AllocationStatus, QPAllocator, Saturation, Wh
                                    weighted_pinv)
 from attopt.mpc.allocation.qp import QPOutcome
 
-LIM = dict(spin_inertia_kgm2=0.02, max_torque_Nm=0.1, max_momentum_Nms=2.0)
+LIM = dict(spin_inertia_kg_m2=0.02, max_torque_Nm=0.1, max_momentum_Nms=2.0)
 PYR = WheelArraySpec.pyramid4(**LIM)
 RNG = np.random.default_rng(12345)
 TORQUES = RNG.uniform(-0.25, 0.25, (150, 3))  # the B3 box: many infeasible
 
 
 def _lp_max_scale(M, T, lo, hi):
-    """Largest s in [0,1] with M u = s T, lo <= u <= hi (scipy HiGHS, independent of OSQP)."""
+    """Largest s in [0,1] with M u = s T, lo <= u <= hi (scipy HiGHS, independent of the QP)."""
     n = M.shape[1]
     res = linprog(np.r_[np.zeros(n), -1.0], A_eq=np.hstack([M, -T[:, None]]),
                   b_eq=np.zeros(M.shape[0]), bounds=list(zip(lo, hi)) + [(0, 1)],
@@ -28,7 +28,7 @@ def _lp_max_scale(M, T, lo, hi):
 
 @pytest.mark.parametrize("preset", ["pyramid4", "orthogonal3_skew1"])
 def test_unconstrained_qp_equals_pseudo_inverse(preset):
-    """OSQP itself (closed-form shortcuts off) lands on the notes' pseudo-inverse."""
+    """The QP backend itself (closed-form shortcuts off) lands on the notes' pseudo-inverse."""
     spec = getattr(WheelArraySpec, preset)(**LIM)
     alloc = WheelAllocator(spec, shortcuts=False)
     fast = WheelAllocator(spec)
@@ -41,7 +41,7 @@ def test_unconstrained_qp_equals_pseudo_inverse(preset):
         np.testing.assert_allclose(fast.allocate(T).u, u_pinv, atol=1e-12)
 
 
-def test_osqp_and_closed_form_paths_agree():
+def test_backend_and_closed_form_paths_agree():
     slow, fast = WheelAllocator(PYR, shortcuts=False), WheelAllocator(PYR)
     for T in TORQUES[:60]:
         a, b = slow.allocate(T), fast.allocate(T)
@@ -121,7 +121,7 @@ def test_least_error_mode_matches_bounded_least_squares():
 
 
 def test_speed_and_momentum_dependent_limits():
-    spec = WheelArraySpec.pyramid4(**{**LIM, "max_momentum_Nms": 4.0, "spin_inertia_kgm2": 0.04},
+    spec = WheelArraySpec.pyramid4(**{**LIM, "max_momentum_Nms": 4.0, "spin_inertia_kg_m2": 0.04},
                                    saturation_speed_rad_s=120.0, knee_speed_rad_s=60.0)
     alloc = WheelAllocator(spec, dt_s=0.5)
     h = np.array([3.2, 3.99, -1.0, 0.0])  # wheel 1 at 80 rad/s (on the slope), wheel 2 near h_max
@@ -206,7 +206,7 @@ from hypothesis import given, settings, strategies as st  # noqa: E402
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(3, 6))
 def test_random_geometries_and_asymmetric_limits(seed, n):
     """Any wheel-like set (random axes, asymmetric limits containing 0): the closed-form paths,
-    plain OSQP and an independent LP agree on feasibility and scale; limits always hold."""
+    the plain QP backend and an independent LP agree on feasibility and scale; limits always hold."""
     rng = np.random.default_rng(seed)
     M = rng.normal(size=(3, n))
     if np.linalg.matrix_rank(M) < 3:
@@ -261,7 +261,7 @@ def test_closed_loop_slew_with_allocator_in_the_loop():
     from attopt.dynamics.rigid_body import RigidBodySpec
 
     J = RigidBodySpec(np.array([[10.0, 0.2, -0.1], [0.2, 12.0, 0.15], [-0.1, 0.15, 8.0]]))
-    spec = WheelArraySpec.pyramid4(spin_inertia_kgm2=0.01, max_torque_Nm=0.1,
+    spec = WheelArraySpec.pyramid4(spin_inertia_kg_m2=0.01, max_torque_Nm=0.1,
                                    max_momentum_Nms=0.6)
     plant = assemble_plant(J, [wheel_part(spec)])
     dt = 0.5

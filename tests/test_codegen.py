@@ -18,7 +18,7 @@ J = np.array([[10.0, 0.2, -0.1], [0.2, 12.0, 0.15], [-0.1, 0.15, 8.0]])
 
 
 def _b2_plant():
-    spec = WheelArraySpec.pyramid4(spin_inertia_kgm2=0.01, max_torque_Nm=0.1,
+    spec = WheelArraySpec.pyramid4(spin_inertia_kg_m2=0.01, max_torque_Nm=0.1,
                                    max_momentum_Nms=2.0)
     return assemble_plant(RigidBodySpec(J), [wheel_part(spec)])
 

@@ -10,7 +10,7 @@ from attopt.mpc.allocation import WheelAllocator
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
                                 reason="no C compiler (apt-get install gcc)")
 
-SPEC = WheelArraySpec.pyramid4(spin_inertia_kgm2=0.01, max_torque_Nm=0.1, max_momentum_Nms=2.0)
+SPEC = WheelArraySpec.pyramid4(spin_inertia_kg_m2=0.01, max_torque_Nm=0.1, max_momentum_Nms=2.0)
 
 
 @pytest.mark.parametrize("dt_s", [None, 0.5])

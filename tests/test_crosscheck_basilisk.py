@@ -83,7 +83,7 @@ def _attopt(motor_torque, ext_torque_B, wheels=True):
     x0 = np.concatenate([quat_from_mrp(SIGMA0), W0])
     u = np.asarray(ext_torque_B, dtype=float)
     if wheels:
-        spec = WheelArraySpec(axes_B=A, spin_inertia_kgm2=JS, max_torque_Nm=1.0,
+        spec = WheelArraySpec(axes_B=A, spin_inertia_kg_m2=JS, max_torque_Nm=1.0,
                               max_momentum_Nms=100.0)
         parts.append(wheel_part(spec))
         J_ours = J - JS * A @ A.T

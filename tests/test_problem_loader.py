@@ -8,13 +8,16 @@ import numpy as np
 import pytest
 import yaml
 
+from attopt.cli.check import detect_kind
+
 from attopt.errors import InfeasibleError, SpecError
 from attopt.problem.loader import load_problem, problem_from_dict
 from attopt.problem.yaml_io import parse_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = sorted((ROOT / "problems").glob("*.yaml"))
-SLEW_PROBLEMS = [p for p in PROBLEMS if not p.name.startswith("estimation")]
+SLEW_PROBLEMS = [p for p in PROBLEMS  # the slew problems among the shipped files, by content
+                 if detect_kind(yaml.safe_load(p.read_text())).name == "problem"]
 BASE = yaml.safe_load((ROOT / "problems" / "b1a_symmetric_180.yaml").read_text())
 
 

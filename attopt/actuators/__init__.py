@@ -19,8 +19,9 @@ import enum
 
 from attopt.actuators.body_torque import BodyTorqueSpec, body_torque_part
 from attopt.actuators.cmg import CMGArraySpec, cmg_part, steer_null_motion, steer_pinv, steer_sr
-from attopt.actuators.magnetorquers import MagnetorquerSpec, magnetorquer_part
-from attopt.actuators.thrusters import ThrusterSetSpec, thruster_part
+from attopt.actuators.magnetorquers import (MagnetorquerArraySpec, MagnetorquerSpec,
+                                           magnetorquer_part)
+from attopt.actuators.thrusters import ThrusterArraySpec, ThrusterSetSpec, thruster_part
 from attopt.actuators.wheels import WheelArraySpec, wheel_part
 
 
@@ -40,8 +41,8 @@ class ActuatorKind(enum.Flag):
     def of(cls, spec) -> "ActuatorKind":
         """The kind of an actuator spec object."""
         table = {BodyTorqueSpec: cls.BODY_TORQUE, WheelArraySpec: cls.WHEELS,
-                 CMGArraySpec: cls.CMG, MagnetorquerSpec: cls.MAGNETORQUERS,
-                 ThrusterSetSpec: cls.THRUSTERS}
+                 CMGArraySpec: cls.CMG, MagnetorquerArraySpec: cls.MAGNETORQUERS,
+                 ThrusterArraySpec: cls.THRUSTERS}
         for t, k in table.items():
             if isinstance(spec, t):
                 return k
@@ -50,4 +51,5 @@ class ActuatorKind(enum.Flag):
 
 __all__ = ["ActuatorKind", "BodyTorqueSpec", "body_torque_part", "WheelArraySpec", "wheel_part",
            "CMGArraySpec", "cmg_part", "steer_pinv", "steer_sr", "steer_null_motion",
-           "MagnetorquerSpec", "magnetorquer_part", "ThrusterSetSpec", "thruster_part"]
+           "MagnetorquerArraySpec", "magnetorquer_part", "ThrusterArraySpec", "thruster_part",
+           "MagnetorquerSpec", "ThrusterSetSpec"]  # the last two: deprecated aliases

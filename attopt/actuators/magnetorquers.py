@@ -41,13 +41,13 @@ from attopt.environment.orbit import KeplerOrbit
 from attopt.errors import DimensionError, InfeasibleError, NonFiniteError, SpecError
 from attopt.validate import checked
 
-__all__ = ["MagnetorquerSpec", "magnetorquer_part", "cross_product_law", "two_axis_law",
+__all__ = ["MagnetorquerArraySpec", "MagnetorquerSpec", "magnetorquer_part", "cross_product_law", "two_axis_law",
            "hybrid_law", "bdot_law", "bdot_bang_bang", "dumping_sign_law",
            "dumping_proportional_law", "field_body"]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
-class MagnetorquerSpec:
+class MagnetorquerArraySpec:
     """A set of magnetorquer coils (torque rods).
 
     Attributes
@@ -122,7 +122,7 @@ def field_body(q_BN, t, orbit: KeplerOrbit, field: TiltedDipole = TiltedDipole()
     return quat_rotate_to_body(np.asarray(q_BN, dtype=float), field.field_N(r_N, t))
 
 
-def magnetorquer_part(spec: MagnetorquerSpec, orbit: KeplerOrbit,
+def magnetorquer_part(spec: MagnetorquerArraySpec, orbit: KeplerOrbit,
                       field: TiltedDipole = TiltedDipole(), name: str = "magnetorquers"
                       ) -> ActuatorPart:
     """The :class:`ActuatorPart` of a magnetorquer set flying ``orbit`` in ``field``.
@@ -142,7 +142,7 @@ def magnetorquer_part(spec: MagnetorquerSpec, orbit: KeplerOrbit,
     if not callable(getattr(field, "field_function", None)):
         raise SpecError(f"{type(field).__name__} has no symbolic field_function(), so it cannot "
                         "be used in the optimiser; use TiltedDipole there (the numeric twin "
-                        "MagnetorquerSpec.dynamics accepts any model with field_N)",
+                        "MagnetorquerArraySpec.dynamics accepts any model with field_N)",
                         field="field")
     k = spec.n
     q, w = ca.SX.sym("q_BN", 4), ca.SX.sym("omega_B", 3)
@@ -223,7 +223,7 @@ def hybrid_law(torque_cmd_B, field_B, tol_T: float = 1e-12):
 
 
 @checked(nonneg=('gain',))
-def bdot_law(Bdot_B, gain: float, spec: MagnetorquerSpec | None = None) -> np.ndarray:
+def bdot_law(Bdot_B, gain: float, spec: MagnetorquerArraySpec | None = None) -> np.ndarray:
     """B-dot detumbling ``m = -k dB_B/dt`` (A m^2); with ``spec``, scaled into the limits.
 
     ``gain`` in A m^2 s / T. For a tumbling body ``dB_B/dt ~ -omega x B_B`` and the torque
@@ -236,7 +236,7 @@ def bdot_law(Bdot_B, gain: float, spec: MagnetorquerSpec | None = None) -> np.nd
 
 
 @checked
-def bdot_bang_bang(Bdot_B, spec: MagnetorquerSpec) -> np.ndarray:
+def bdot_bang_bang(Bdot_B, spec: MagnetorquerArraySpec) -> np.ndarray:
     """Bang-bang B-dot ``d_i = -d_max,i sign(c_i . dB/dt)`` (body dipole, A m^2)."""
     Bd = _vec(Bdot_B, "Bdot_B")
     d = -spec.max_dipole_Am2 * np.sign(Bd @ spec.axes_B)
@@ -244,7 +244,7 @@ def bdot_bang_bang(Bdot_B, spec: MagnetorquerSpec) -> np.ndarray:
 
 
 @checked(nonneg=('torque_Nm',))
-def dumping_sign_law(h_w, wheel_axes_B, field_B, torque_Nm: float, spec: MagnetorquerSpec):
+def dumping_sign_law(h_w, wheel_axes_B, field_B, torque_Nm: float, spec: MagnetorquerArraySpec):
     """The notes' momentum-dumping law.
 
     Wheels braked at ``tau_w = -T sign(h_w)`` and the magnetorquers asked for the torque
@@ -269,7 +269,7 @@ def dumping_sign_law(h_w, wheel_axes_B, field_B, torque_Nm: float, spec: Magneto
 
 @checked(nonneg=('gain_per_s',))
 def dumping_proportional_law(h_w, wheel_axes_B, field_B, gain_per_s: float,
-                             spec: MagnetorquerSpec):
+                             spec: MagnetorquerArraySpec):
     """Proportional momentum dumping ``T_des = -k A h_w`` with the wheels absorbing it.
 
     ``m = B x T_des / |B|^2`` within the limits, ``T_mag = m x B`` and ``tau_w = A^* T_mag`` so
@@ -288,3 +288,8 @@ def dumping_proportional_law(h_w, wheel_axes_B, field_B, gain_per_s: float,
     T_mag = np.cross(m, B)
     tau_w = np.linalg.pinv(A) @ T_mag
     return m, tau_w, T_mag - A @ tau_w
+
+
+MagnetorquerSpec = MagnetorquerArraySpec
+"""Deprecated name of :class:`MagnetorquerArraySpec` (spec classes of actuator sets are named
+``<Device>ArraySpec``); kept so existing code keeps working."""

@@ -31,7 +31,7 @@ from attopt.dynamics.plant import ActuatorPart, Block
 from attopt.errors import DimensionError, NonFiniteError, SpecError
 from attopt.validate import checked
 
-__all__ = ["G0", "ThrusterSetSpec", "thruster_part", "generalized_inverse",
+__all__ = ["G0", "ThrusterArraySpec", "ThrusterSetSpec", "thruster_part", "generalized_inverse",
            "positive_null_vector", "pwm_on_times", "PWPFModulator", "firing_arc_efficiency",
            "spin_pulse_impulse"]
 
@@ -103,7 +103,7 @@ def generalized_inverse(R, T, w=None) -> np.ndarray:
 
 
 @dataclass(frozen=True, slots=True, eq=False)
-class ThrusterSetSpec:
+class ThrusterArraySpec:
     """A set of on/off or throttled attitude thrusters.
 
     Attributes
@@ -161,7 +161,7 @@ class ThrusterSetSpec:
                                 field="positions_B/directions_B")
 
     @classmethod
-    def couples12(cls, arm_m: float, max_thrust_N, **kw) -> "ThrusterSetSpec":
+    def couples12(cls, arm_m: float, max_thrust_N, **kw) -> "ThrusterArraySpec":
         """Twelve thrusters forming six pure couples, two per body axis and sense.
 
         For axis ``a`` with ``(a, b, c)`` cyclic, the pair at ``+-arm_m`` along ``b`` pushes
@@ -228,7 +228,7 @@ class ThrusterSetSpec:
     __hash__ = None
 
 
-def thruster_part(spec: ThrusterSetSpec, name: str = "thrusters") -> ActuatorPart:
+def thruster_part(spec: ThrusterArraySpec, name: str = "thrusters") -> ActuatorPart:
     """The :class:`ActuatorPart` of a thruster set (throttled model for the optimiser).
 
     Input block ``F`` (n, N, ``0 <= F <= max_thrust_N``), no states; ``torque_B = R F``;
@@ -371,3 +371,8 @@ def spin_pulse_impulse(force_N: float, arm_m: float, half_arc_rad: float, spin_r
     mag = 2.0 * force_N * arm_m * np.sin(phi) / w
     ang = centre_angle_rad + w * ignition_delay_s
     return np.array([mag * np.cos(ang), mag * np.sin(ang)])
+
+
+ThrusterSetSpec = ThrusterArraySpec
+"""Deprecated name of :class:`ThrusterArraySpec` (spec classes of actuator sets are named
+``<Device>ArraySpec``); kept so existing code keeps working."""

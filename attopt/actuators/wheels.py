@@ -29,6 +29,8 @@ with ``k = tau_max / (Omega_sat - Omega_knee)``, together with ``|tau| <= tau_ma
 """
 from __future__ import annotations
 
+import warnings
+
 import dataclasses
 import operator
 from dataclasses import dataclass
@@ -79,10 +81,10 @@ class WheelArraySpec:
     Attributes
     ----------
     axes_B : 3 x n spin axes in B (columns, normalised here; zero length refused)
-    spin_inertia_kgm2 : rotor inertia about its spin axis (kg m^2), n values or one for all
+    spin_inertia_kg_m2 : rotor inertia about its spin axis (kg m^2), n values or one for all
     max_torque_Nm : motor torque limit ``|tau_w| <= max_torque_Nm`` (N m)
     max_momentum_Nms : momentum limit ``|h_w| <= max_momentum_Nms`` (N m s); the speed limit is
-        ``max_momentum_Nms / spin_inertia_kgm2`` (rad/s)
+        ``max_momentum_Nms / spin_inertia_kg_m2`` (rad/s)
     saturation_speed_rad_s : speed at which the motor can no longer accelerate the wheel
         (rad/s, relative to the body); ``None`` for an ideal motor
     knee_speed_rad_s : speed up to which the full torque is available (rad/s), below
@@ -98,7 +100,7 @@ class WheelArraySpec:
     """
 
     axes_B: np.ndarray
-    spin_inertia_kgm2: np.ndarray
+    spin_inertia_kg_m2: np.ndarray
     max_torque_Nm: np.ndarray
     max_momentum_Nms: np.ndarray
     saturation_speed_rad_s: np.ndarray | None = None
@@ -114,7 +116,7 @@ class WheelArraySpec:
         n = A.shape[1]
         s = object.__setattr__
         s(self, "axes_B", A)
-        s(self, "spin_inertia_kgm2", per_actuator(self.spin_inertia_kgm2, n, "spin_inertia_kgm2",
+        s(self, "spin_inertia_kg_m2", per_actuator(self.spin_inertia_kg_m2, n, "spin_inertia_kg_m2",
                                                   unit="(kg m^2)"))
         s(self, "max_torque_Nm", per_actuator(self.max_torque_Nm, n, "max_torque_Nm",
                                               unit="(N m)"))
@@ -186,7 +188,7 @@ class WheelArraySpec:
     @property
     def max_speed_rad_s(self) -> np.ndarray:
         """Speed limit ``max_momentum / spin_inertia`` (rad/s)."""
-        return readonly(self.max_momentum_Nms / self.spin_inertia_kgm2)
+        return readonly(self.max_momentum_Nms / self.spin_inertia_kg_m2)
 
     @checked
     def pinv(self) -> np.ndarray:
@@ -229,7 +231,7 @@ class WheelArraySpec:
         def sub(v):
             return None if v is None else np.asarray(v)[keep]
 
-        kw = dict(axes_B=self.axes_B[:, keep], spin_inertia_kgm2=sub(self.spin_inertia_kgm2),
+        kw = dict(axes_B=self.axes_B[:, keep], spin_inertia_kg_m2=sub(self.spin_inertia_kg_m2),
                   max_torque_Nm=sub(self.max_torque_Nm),
                   max_momentum_Nms=sub(self.max_momentum_Nms),
                   saturation_speed_rad_s=sub(self.saturation_speed_rad_s),
@@ -283,7 +285,7 @@ class WheelArraySpec:
     def relative_speed(self, h_w, omega_B) -> np.ndarray:
         """Wheel speeds relative to the body ``h_w / I_s - A^T omega_B`` (rad/s)."""
         h_w = np.asarray(h_w, dtype=float)
-        return h_w / self.spin_inertia_kgm2 - np.asarray(omega_B, dtype=float) @ self.axes_B
+        return h_w / self.spin_inertia_kg_m2 - np.asarray(omega_B, dtype=float) @ self.axes_B
 
     @checked
     def friction_torque(self, speed_rad_s) -> np.ndarray:
@@ -390,7 +392,7 @@ def wheel_part(spec: WheelArraySpec, name: str = "wheels") -> ActuatorPart:
     q, w = ca.SX.sym("q_BN", 4), ca.SX.sym("omega_B", 3)
     h, tau, t = ca.SX.sym("h_w", n), ca.SX.sym("tau_w", n), ca.SX.sym("t")
     A = ca.DM(spec.axes_B)
-    Is = ca.DM(spec.spin_inertia_kgm2)
+    Is = ca.DM(spec.spin_inertia_kg_m2)
     speed = h / Is - A.T @ w
     fric = -ca.DM(spec.viscous_friction_Nms) * speed - ca.DM(spec.coulomb_friction_Nm) * ca.tanh(
         speed / spec.coulomb_smoothing_rad_s)
@@ -408,3 +410,27 @@ def wheel_part(spec: WheelArraySpec, name: str = "wheels") -> ActuatorPart:
     return make_part(name, (Block("h_w", n, -hmax, hmax, "N m s"),),
                      (Block("tau_w", n, -tmax, tmax, "N m"),), dyn, cons, eff,
                      initial_state={"h_w": spec.bias_momentum_Nms})
+
+
+def _accept_deprecated_spin_inertia(cls):
+    """``WheelArraySpec(spin_inertia_kgm2=...)`` and ``spec.spin_inertia_kgm2``: the former
+    name of ``spin_inertia_kg_m2`` (the YAML key's name), kept with a DeprecationWarning."""
+    init = cls.__init__
+
+    def __init__(self, *args, spin_inertia_kgm2=None, **kwargs):
+        if spin_inertia_kgm2 is not None:
+            warnings.warn("WheelArraySpec(spin_inertia_kgm2=...) is deprecated; use "
+                          "spin_inertia_kg_m2", DeprecationWarning, stacklevel=2)
+            kwargs["spin_inertia_kg_m2"] = spin_inertia_kgm2
+        init(self, *args, **kwargs)
+
+    __init__.__doc__ = init.__doc__
+    __init__.__wrapped__ = init
+    cls.__init__ = __init__
+    cls.spin_inertia_kgm2 = property(lambda self: self.spin_inertia_kg_m2,
+                                     doc="Deprecated name of ``spin_inertia_kg_m2`` (kg m^2).")
+    return cls
+
+
+_accept_deprecated_spin_inertia(WheelArraySpec)
+

@@ -78,7 +78,7 @@ def wheel_alloc_constants(alloc) -> dict:
     rng = float(np.linalg.norm(np.abs(M) @ tmax)) or 1.0
     return dict(n=n, M=M, w=w, pinv=weighted_pinv(M, w), tmax=tmax, speed_limited=int(speed),
                 sat_speed=float(spec.saturation_speed_rad_s) if speed else 0.0, emf_gain=k,
-                spin_inertia=np.broadcast_to(np.asarray(spec.spin_inertia_kgm2, float),
+                spin_inertia=np.broadcast_to(np.asarray(spec.spin_inertia_kg_m2, float),
                                              (n,)).copy(),
                 dt=float(alloc.dt_s) if alloc.dt_s is not None else 0.0, hmax=hmax,
                 nf=C.shape[0], C=C, full_rank=int(np.linalg.matrix_rank(M) >= 3), range=rng,

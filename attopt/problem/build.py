@@ -13,8 +13,8 @@ import numpy as np
 
 from attopt.actuators.body_torque import BodyTorqueSpec, body_torque_part
 from attopt.actuators.cmg import CMGArraySpec, cmg_part
-from attopt.actuators.magnetorquers import MagnetorquerSpec, magnetorquer_part
-from attopt.actuators.thrusters import ThrusterSetSpec, thruster_part
+from attopt.actuators.magnetorquers import MagnetorquerArraySpec, magnetorquer_part
+from attopt.actuators.thrusters import ThrusterArraySpec, thruster_part
 from attopt.actuators.wheels import WheelArraySpec, wheel_part
 from attopt.dynamics.plant import assemble_plant
 from attopt.dynamics.torques import constant_disturbance, gravity_gradient
@@ -33,8 +33,8 @@ PART_BUILDERS = {
     WheelArraySpec: (lambda spec, problem, name: wheel_part(spec, name), "wheels"),
     CMGArraySpec: (lambda spec, problem, name, min_singularity=None:
                    cmg_part(spec, min_singularity, name), "cmg"),
-    MagnetorquerSpec: (_magnetorquers, "magnetorquers"),
-    ThrusterSetSpec: (lambda spec, problem, name: thruster_part(spec, name), "thrusters"),
+    MagnetorquerArraySpec: (_magnetorquers, "magnetorquers"),
+    ThrusterArraySpec: (lambda spec, problem, name: thruster_part(spec, name), "thrusters"),
 }
 
 

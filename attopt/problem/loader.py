@@ -16,8 +16,8 @@ from pydantic import BaseModel, ValidationError
 
 from attopt.actuators.body_torque import BodyTorqueSpec
 from attopt.actuators.cmg import CMGArraySpec
-from attopt.actuators.magnetorquers import MagnetorquerSpec
-from attopt.actuators.thrusters import ThrusterSetSpec
+from attopt.actuators.magnetorquers import MagnetorquerArraySpec
+from attopt.actuators.thrusters import ThrusterArraySpec
 from attopt.actuators.wheels import WheelArraySpec
 from attopt.dynamics.quaternion import check_unit_quaternion
 from attopt.dynamics.rigid_body import RigidBodySpec
@@ -199,7 +199,7 @@ _SPEC_TO_YAML = {
     "inertia": "inertia_kg_m2", "rate": ("rate_rad_s", "rate_deg_s"),
     "h_w": "wheel_momentum_Nms", "delta": ("gimbal_angles_rad", "gimbal_angles_deg"),
     # actuators
-    "elevation_rad": "pyramid_elevation_deg", "spin_inertia_kgm2": "spin_inertia_kg_m2",
+    "elevation_rad": "pyramid_elevation_deg", "spin_inertia_kg_m2": "spin_inertia_kg_m2",
     "saturation_speed_rad_s": ("saturation_speed_rad_s", "saturation_speed_rpm"),
     "knee_speed_rad_s": ("knee_speed_rad_s", "knee_speed_rpm"), "beta_rad": "skew_angle_deg",
     "max_gimbal_rate_rad_s": ("max_gimbal_rate_rad_s", "max_gimbal_rate_deg_s"),
@@ -209,14 +209,26 @@ _SPEC_TO_YAML = {
     "half_angle": ("half_angle_deg", "half_angle_rad"),
     "max_rate": ("max_rate_rad_s", "max_rate_deg_s"),
     "max_rate_norm": ("max_rate_norm_rad_s", "max_rate_norm_deg_s"),
-    # orbit (KeplerOrbit fields, raised under 'environment')
-    "a_m": ("orbit.altitude_km", "orbit.semi_major_axis_km"), "e": "orbit.eccentricity",
-    "i_rad": "orbit.inclination_deg", "raan_rad": "orbit.raan_deg",
-    "argp_rad": "orbit.arg_perigee_deg", "M0_rad": "orbit.mean_anomaly_deg",
+    # orbit (KeplerOrbit fields, raised under 'environment' in problems, 'orbit' in scenarios)
+    "a_m": ("orbit.altitude_km", "orbit.semi_major_axis_km", "altitude_km"),
+    "e": "orbit.eccentricity", "i_rad": ("orbit.inclination_deg", "inclination_deg"),
+    "raan_rad": ("orbit.raan_deg", "raan_deg"),
+    "argp_rad": ("orbit.arg_perigee_deg", "arg_latitude_deg"),
+    "M0_rad": ("orbit.mean_anomaly_deg", "arg_latitude_deg"),
+    # scenario sensors and estimator (spec field in SI -> the unit-carrying key)
+    "fov_half_angle_rad": "fov_half_angle_deg", "sigma_cross_rad": "sigma_cross_arcsec",
+    "sigma_roll_rad": "sigma_roll_arcsec", "sun_exclusion_rad": "sun_exclusion_deg",
+    "earth_exclusion_rad": "earth_exclusion_deg", "max_rate_rad_s": "max_rate_deg_s",
+    "sigma_centroid_m": "sigma_centroid_um", "focal_length_m": "focal_length_mm",
+    "min_stars": "max_stars", "cell_tilt_rad": "cell_tilt_deg", "sigma_T": "sigma_nT",
+    "bias_T": "bias_nT", "bias0_rad_s": "bias_deg_h", "sigma0_att_rad": "sigma0_att_deg",
+    "sigma0_bias_rad_s": "sigma0_bias_deg_h", "mounting": "boresight_B",
 }
 # spec fields whose YAML key lives elsewhere in the file
 _SPEC_TO_YAML_ABSOLUTE = {"initial_gimbal_rad": ("initial.gimbal_angles_rad",
-                                                  "initial.gimbal_angles_deg")}
+                                                  "initial.gimbal_angles_deg"),
+                          "sigma_arw_rad_sqrt_s": "sensors.gyro.arw_rad_sqrt_s",
+                          "sigma_rrw_rad_s_sqrt_s": "sensors.gyro.rrw_rad_s_sqrt_s"}
 
 _PATH_PART = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
 
@@ -282,7 +294,7 @@ def _actuator(m, initial: BoundaryCondition | None = None) -> ActuatorSet:
     if isinstance(m, S.BodyTorqueModel):
         return ActuatorSet(BodyTorqueSpec(m.max_torque_Nm, m.max_norm_Nm))
     if isinstance(m, S.WheelsModel):
-        kw = dict(spin_inertia_kgm2=m.spin_inertia_kg_m2, max_torque_Nm=m.max_torque_Nm,
+        kw = dict(spin_inertia_kg_m2=m.spin_inertia_kg_m2, max_torque_Nm=m.max_torque_Nm,
                   max_momentum_Nms=m.max_momentum_Nms,
                   saturation_speed_rad_s=_rpm(m.saturation_speed_rad_s, m.saturation_speed_rpm),
                   knee_speed_rad_s=_rpm(m.knee_speed_rad_s, m.knee_speed_rpm),
@@ -317,15 +329,15 @@ def _actuator(m, initial: BoundaryCondition | None = None) -> ActuatorSet:
         opts = {} if m.min_singularity is None else {"min_singularity": m.min_singularity}
         return ActuatorSet(spec, opts)
     if isinstance(m, S.MagnetorquersModel):
-        return ActuatorSet(MagnetorquerSpec(m.max_dipole_Am2, _columns(m.axes_B)))
+        return ActuatorSet(MagnetorquerArraySpec(m.max_dipole_Am2, _columns(m.axes_B)))
     if isinstance(m, S.ThrustersModel):
         kw = dict(max_thrust_N=m.max_thrust_N, isp_s=m.isp_s,
                   min_impulse_bit_Ns=m.min_impulse_bit_Ns)
         if m.com_m is not None:
             kw["com_B"] = m.com_m
         if m.preset == "couples12":
-            return ActuatorSet(ThrusterSetSpec.couples12(m.arm_m, **kw))
-        return ActuatorSet(ThrusterSetSpec(_columns(m.positions_m), _columns(m.directions_B),
+            return ActuatorSet(ThrusterArraySpec.couples12(m.arm_m, **kw))
+        return ActuatorSet(ThrusterArraySpec(_columns(m.positions_m), _columns(m.directions_B),
                                            **kw))
     raise SpecError(f"unsupported actuator {type(m).__name__}")  # pragma: no cover
 

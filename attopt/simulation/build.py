@@ -288,9 +288,11 @@ def build_simulation(m: S.ScenarioFile, data: dict, source: str) -> SimulationSc
         _check_nmpc(c.nmpc, source)
     req = None if o.pointing_requirement_deg is None else float(np.deg2rad(
         o.pointing_requirement_deg))
-    return SimulationScenario(m.name, m.description, source, m.seed, m.duration_s, m, env,
-                              problem, plant, x0, gyro, sensors, mekf, err0, dt, substeps,
-                              int(round(loop_hz / o.record_rate_hz)), o.settle_s, req)
+    sc = SimulationScenario(m.name, m.description, source, m.seed, m.duration_s, m, env,
+                            problem, plant, x0, gyro, sensors, mekf, err0, dt, substeps,
+                            int(round(loop_hz / o.record_rate_hz)), o.settle_s, req)
+    _hardware(sc)            # validates the hardware section against the actuators
+    return sc
 
 
 def _check_nmpc(d, source):
@@ -327,21 +329,30 @@ def _hardware(sc: SimulationScenario):
             "thrusters": "thrusters", "torque": "body_torque"}
     out = {}
     specs = {PART_BUILDERS[type(a.spec)][1]: a.spec for a in sc.problem.actuators}
+    given = {}
+    for i, hm in enumerate(sc.model.hardware):
+        if hm.actuator in given:
+            raise SpecError(f"a second entry for {hm.actuator}", field=f"hardware[{i}].actuator")
+        given[hm.actuator] = (i, hm)
+    present = {keys.get(p.name, p.name) for p in sc.plant.parts}
+    for name, (i, _) in given.items():
+        if name not in present:
+            raise SpecError(f"no {name} among the actuators", field=f"hardware[{i}].actuator")
     for part in sc.plant.parts:
-        hm = getattr(sc.model.hardware, keys.get(part.name, part.name), None)
+        i, hm = given.get(keys.get(part.name, part.name), (None, None))
         b = part.inputs[0]
         kw = {}
         if hm is not None:
             kw = dict(delay_samples=hm.delay_samples, lsb=hm.lsb, modulation=hm.modulation)
             if hm.modulation != "none" and part.name != "thrusters":
                 raise SpecError("PWM/PWPF modulation is for thrusters",
-                                field=f"hardware.{keys[part.name]}.modulation")
+                                field=f"hardware[{i}].modulation")
             if hm.modulation == "pwpf":
                 try:
                     kw["pwpf"] = PWPFModulator(hm.pwpf_Km, hm.pwpf_Tm_s, hm.pwpf_u_on,
                                                hm.pwpf_u_off)
                 except SpecError as err:
-                    raise err.located(field_prefix=f"hardware.{keys[part.name]}") from None
+                    raise err.located(field_prefix=f"hardware[{i}]") from None
         out[part.name] = ActuatorHardware(part.name, b.name, specs.get(part.name),
                                           np.array(b.lower), np.array(b.upper), **kw)
     return out

@@ -22,7 +22,7 @@ direction kept)::
 
     >>> from attopt.actuators import WheelArraySpec
     >>> from attopt.mpc.allocation import WheelAllocator
-    >>> spec = WheelArraySpec.pyramid4(spin_inertia_kgm2=0.01, max_torque_Nm=0.1,
+    >>> spec = WheelArraySpec.pyramid4(spin_inertia_kg_m2=0.01, max_torque_Nm=0.1,
     ...                                max_momentum_Nms=2.0)
     >>> alloc = WheelAllocator(spec)
     >>> r = alloc.allocate([0.1, 0.0, 0.0])

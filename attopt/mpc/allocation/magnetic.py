@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from attopt.actuators.magnetorquers import MagnetorquerSpec
+from attopt.actuators.magnetorquers import MagnetorquerArraySpec
 from attopt.actuators.wheels import WheelArraySpec
 from attopt.dynamics.quaternion import skew
 from attopt.actuators import ActuatorKind
@@ -43,10 +43,10 @@ class MagneticAllocator:
     #: actuator kinds this allocator handles
     kind = ActuatorKind.MAGNETORQUERS | ActuatorKind.WHEELS
 
-    def __init__(self, mtq: MagnetorquerSpec, wheels: WheelArraySpec | None = None, *,
+    def __init__(self, mtq: MagnetorquerArraySpec, wheels: WheelArraySpec | None = None, *,
                  weights=None, saturation: Saturation = Saturation.SCALE, **qp_options):
-        if not isinstance(mtq, MagnetorquerSpec):
-            raise SpecError(f"expected a MagnetorquerSpec, got {type(mtq).__name__}", field="mtq")
+        if not isinstance(mtq, MagnetorquerArraySpec):
+            raise SpecError(f"expected a MagnetorquerArraySpec, got {type(mtq).__name__}", field="mtq")
         if wheels is not None and not isinstance(wheels, WheelArraySpec):
             raise SpecError(f"expected a WheelArraySpec, got {type(wheels).__name__}",
                             field="wheels")

@@ -10,7 +10,7 @@ import enum
 
 import numpy as np
 
-from attopt.actuators.thrusters import G0, ThrusterSetSpec
+from attopt.actuators.thrusters import G0, ThrusterArraySpec
 from attopt.actuators import ActuatorKind
 from attopt.errors import DimensionError, SpecError
 from attopt.mpc.allocation.core import AllocationResult, QPAllocator, Saturation
@@ -40,11 +40,11 @@ class ThrusterAllocator:
     #: actuator kinds this allocator handles
     kind = ActuatorKind.THRUSTERS
 
-    def __init__(self, spec: ThrusterSetSpec, *, include_force: bool = False,
+    def __init__(self, spec: ThrusterArraySpec, *, include_force: bool = False,
                  effort: ThrusterEffort = ThrusterEffort.PROPELLANT,
                  saturation: Saturation = Saturation.SCALE, **qp_options):
-        if not isinstance(spec, ThrusterSetSpec):
-            raise SpecError(f"expected a ThrusterSetSpec, got {type(spec).__name__}",
+        if not isinstance(spec, ThrusterArraySpec):
+            raise SpecError(f"expected a ThrusterArraySpec, got {type(spec).__name__}",
                             field="spec")
         if not isinstance(effort, ThrusterEffort):
             raise SpecError(f"effort must be a ThrusterEffort, got {effort!r}", field="effort")
