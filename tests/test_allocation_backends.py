@@ -11,7 +11,7 @@ from attopt.errors import NonFiniteError, SpecError
 from attopt.mpc.allocation import (AllocationStatus, QPAllocator, Saturation, WheelAllocator,
                                    available_backends)
 
-PYR = WheelArraySpec.pyramid4(spin_inertia_kgm2=0.01, max_torque_Nm=0.1, max_momentum_Nms=2.0)
+PYR = WheelArraySpec.pyramid4(spin_inertia_kg_m2=0.01, max_torque_Nm=0.1, max_momentum_Nms=2.0)
 M = -PYR.axes_B
 LO, HI = -np.full(4, 0.1), np.full(4, 0.1)
 # by hand: an x torque uses all four wheels at 0.1 N m with |a_x| = 1/sqrt(3): 0.4/sqrt(3)
