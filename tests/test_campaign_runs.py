@@ -69,6 +69,7 @@ def test_two_local_workers_give_the_identical_table(reference, tmp_path):
     pd.testing.assert_frame_equal(_comparable(res.table()), _comparable(ref))
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_identical_table(reference, tmp_path):
     distributed = pytest.importorskip("distributed")
     ref_tmp, ref = reference
@@ -241,6 +242,7 @@ def test_percentile_upper_bound_covers():
 
 # ---- estimation campaign, command line, plots --------------------------------------------------
 
+@pytest.mark.slow
 def test_estimation_campaign_command_line(tmp_path):
     nominal = yaml.safe_load((ROOT / "problems" / "estimation_leo_slew.yaml").read_text())
     data = {"name": "est", "nominal": str(ROOT / "problems" / "estimation_leo_slew.yaml"),

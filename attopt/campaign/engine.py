@@ -30,9 +30,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from attopt.campaign.runners import evaluate, prepare
-from attopt.errors import SpecError
+from attopt.errors import AttoptError, SpecError
 
-__all__ = ["RunStatus", "RunRecord", "run_one", "execute", "default_workers"]
+__all__ = ["RunStatus", "RunRecord", "run_one", "execute", "default_workers", "WorkerLost"]
+
+
+class WorkerLost(AttoptError, RuntimeError):
+    """A local worker process died (killed, or crashed in native code); the finished runs are
+    saved and the campaign resumes when run again."""
 
 
 class RunStatus(enum.Enum):
@@ -162,36 +167,36 @@ def _local(campaign, todo, workers, on_record):
         for i in todo:
             on_record(run_one(campaign, i))
         return
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context(campaign.kind),
-                                initializer=_init_worker, initargs=(campaign,)) as pool:
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context(campaign.kind),
+                                  initializer=_init_worker, initargs=(campaign,))
+    clean = False
+    try:
         pending = {}
         queue = iter(todo)
         window = 2 * workers
-        try:
-            for i in queue:
-                pending[pool.submit(_run_in_worker, i)] = i
-                if len(pending) >= window:
-                    break
-            while pending:
-                done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
-                for fut in done:
-                    i = pending.pop(fut)
-                    try:
-                        rec = fut.result()
-                    except cf.process.BrokenProcessPool:
-                        raise SpecError("a worker process died (killed, or crashed in native "
-                                        f"code) while running run {i} or its neighbours; the "
-                                        "finished runs are saved: run the same command again "
-                                        "to resume, with --workers 1 to find the run",
-                                        field="--workers") from None
-                    on_record(rec)
-                    nxt = next(queue, None)
-                    if nxt is not None:
-                        pending[pool.submit(_run_in_worker, nxt)] = nxt
-        except BaseException:
-            for fut in pending:
-                fut.cancel()
-            raise
+        for i in queue:
+            pending[pool.submit(_run_in_worker, i)] = i
+            if len(pending) >= window:
+                break
+        while pending:
+            done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            for fut in done:
+                i = pending.pop(fut)
+                try:
+                    rec = fut.result()
+                except cf.process.BrokenProcessPool:
+                    raise WorkerLost(f"a worker process died (killed, or crashed in native "
+                                     f"code) while running run {i} or its neighbours; the "
+                                     "finished runs are saved: run the same command again "
+                                     "to resume, with --workers 1 to find the run") from None
+                on_record(rec)
+                nxt = next(queue, None)
+                if nxt is not None:
+                    pending[pool.submit(_run_in_worker, nxt)] = nxt
+        clean = True
+    finally:
+        # interrupted: drop the queued runs, do not wait for the ones in flight
+        pool.shutdown(wait=clean, cancel_futures=not clean)
 
 
 # ---- dask.distributed --------------------------------------------------------------------------
@@ -254,14 +259,17 @@ def _progress(total, initial, failures, enabled):
 
 
 def execute(campaign, out_dir, *, runs: int | None = None, workers: int | None = None,
-            scheduler: str | None = None, progress: bool = True, force: bool = False):
+            scheduler: str | None = None, progress: bool = True, force: bool = False,
+            retry_failed: bool = False):
     """Run ``runs`` runs of ``campaign`` (default: the campaign's ``runs``) into ``out_dir``
     and write the table, ``summary.json`` and plots; returns the
     :class:`attopt.campaign.results.CampaignResult`.
 
     ``workers``: local processes (default: the cores available); ``scheduler``: address of a
     Dask scheduler (then ``workers`` is ignored). Runs already in ``out_dir`` (same campaign,
-    checked by fingerprint) are skipped; ``force`` discards a folder of another campaign.
+    checked by fingerprint) are skipped, failed ones too unless ``retry_failed`` (a run's
+    failure is deterministic, but a lost worker or a full disk is not); ``force`` discards a
+    folder of another campaign. Raises :class:`WorkerLost` if a local worker process dies.
     """
     from attopt.campaign.results import CampaignResult
     from attopt.campaign.store import RunStore
@@ -274,6 +282,8 @@ def execute(campaign, out_dir, *, runs: int | None = None, workers: int | None =
         raise SpecError(f"must be a whole number >= 1, got {workers!r}", field="--workers")
     store = RunStore.open(out_dir, campaign, force=force)
     done = store.done(n)
+    if retry_failed:
+        done = {i for i in done if store.read(i).get("status") == "ok"}
     todo = [i for i in range(n) if i not in done]
     failed0 = store.count_failed(done)
     bar = _progress(n, len(done), failed0, progress)
@@ -308,7 +318,8 @@ def reproduce(campaign, index: int, out_dir):
     import yaml
 
     from attopt.campaign.store import RunStore
-    from attopt.io import atomic_output_dir
+    from attopt.io import atomic_output_dir, prepare_output_dir
+    prepare_output_dir(out_dir)                      # before the run
     draw = campaign.draw(index)
     rec = run_one(prepare(campaign), index)
     with atomic_output_dir(out_dir) as tmp:

@@ -2,14 +2,17 @@
 campaign (schema: ``docs/campaign-schema.md``); ``--run I`` re-creates run I alone.
 
 Exit codes: 0 campaign complete and every requirement of the file met; 1 a requirement not met
-(the summary says which, with its confidence bound); 2 invalid input (campaign file, nominal
-file, options, output folder).
+(the summary says which, with its confidence bound), or a worker process died (the finished runs
+are kept: run the command again to resume); 2 invalid input (campaign file, nominal file,
+options, output folder). With ``--run I``: 0 the run succeeded, 1 it failed (its error is in
+``result.json``).
 """
 from __future__ import annotations
 
 import sys
 
 from attopt.campaign import execute, load_campaign, reproduce
+from attopt.campaign.engine import WorkerLost
 from attopt.errors import SpecError
 
 _HELP_SCHEDULER = ("address of a Dask scheduler (tcp://host:8786); start one with `dask "
@@ -40,6 +43,8 @@ def register(sub):
     p.add_argument("--scheduler", help=_HELP_SCHEDULER)
     p.add_argument("--run", help="re-create run I alone (its drawn input.yaml, result.json, "
                                  "history.npz) into --out")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="run the failed runs found in --out again (default: keep them)")
     p.add_argument("--force", action="store_true",
                    help="discard a results folder holding another campaign")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -70,8 +75,13 @@ def run(args) -> int:
         _print_single(args, rec)
         return 0 if rec.ok else 1
     campaign = load_campaign(args.file)
-    result = execute(campaign, args.out, runs=runs, workers=workers, scheduler=args.scheduler,
-                     progress=not args.no_progress, force=args.force)
+    try:
+        result = execute(campaign, args.out, runs=runs, workers=workers,
+                         scheduler=args.scheduler, progress=not args.no_progress,
+                         force=args.force, retry_failed=args.retry_failed)
+    except WorkerLost as err:
+        print(f"attopt campaign: {err}", file=sys.stderr)
+        return 1
     s = result.save(args.out, plots=False if args.no_plots else None)
     print(f"{args.file}: '{s['campaign']}' ({s['kind']}), {s['runs']} runs, {s['failed']} "
           f"failed -> {args.out}")
