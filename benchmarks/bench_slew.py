@@ -1,10 +1,17 @@
-"""Benchmark B1 (shared/BENCHMARKS.md) and the other shipped slew problems.
+"""Benchmark B1 (shared/BENCHMARKS.md) and every other shipped slew problem.
 
 For each problem: ``attopt.mpc.slew.solve`` is run ``--repeat`` times from scratch (NLP build,
 multi-start, refinement and verification all included; nothing is cached between runs except
-CasADi's own process-wide state), timed with ``time.perf_counter``; the median, min and max
-wall-clock times are printed with the final time (7 significant digits), the IPOPT iterations
-summed over all stages, and the integration defect of the re-integrated solution.
+CasADi's own process-wide state), timed with ``time.perf_counter`` (wall clock) and
+``time.process_time`` (CPU time of this process, which the load of other processes on a shared
+machine inflates much less than the wall clock). Printed: median, min and max wall-clock
+times, the median CPU time, the final time (7 significant digits), the objective and its
+estimated discretisation error (relative), the IPOPT iterations summed over all stages, the
+integration defect of the re-integrated solution and the refinement used. Targets (issue 11):
+every shipped slew <= 2 s median, B1a and B1b <= 1 s.
+
+The default problem list is every ``problems/*.yaml`` that loads as a slew problem (the
+estimation and closed-loop scenario files are skipped).
 
 Run:  python benchmarks/bench_slew.py [--repeat 5] [problems/*.yaml]
 """
@@ -18,14 +25,26 @@ import sys
 import time
 from pathlib import Path
 
+from attopt.errors import SpecError
 from attopt.mpc.slew import solve
 from attopt.problem.loader import load_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 
-DEFAULT = ["b1a_symmetric_180", "b1b_asymmetric_150", "min_energy_smallsat", "rate_limited",
-           "keep_out_sun", "rw_pyramid_min_time", "cmg_pyramid_slew", "magnetorquer_slow_slew",
-           "thruster_min_propellant"]
+FIRST = ["b1a_symmetric_180", "b1b_asymmetric_150"]
+
+
+def shipped_slew_problems():
+    """``(path, problem)`` of every shipped file that is a slew problem, B1a and B1b first."""
+    paths = sorted((ROOT / "problems").glob("*.yaml"),
+                   key=lambda f: (FIRST.index(f.stem) if f.stem in FIRST else len(FIRST), f.stem))
+    out = []
+    for f in paths:
+        try:
+            out.append((f, load_problem(f)))
+        except SpecError:  # a scenario file of another kind
+            continue
+    return out
 
 
 def main(argv=None):
@@ -33,26 +52,31 @@ def main(argv=None):
     ap.add_argument("files", nargs="*")
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)
-    files = args.files or [ROOT / "problems" / f"{n}.yaml" for n in DEFAULT]
+    cases = ([(Path(f), load_problem(f)) for f in args.files] if args.files
+             else shipped_slew_problems())
     print(f"machine: nproc={os.cpu_count()}, {platform.processor() or platform.machine()}, "
-          f"python {platform.python_version()}")
-    print(f"timing: time.perf_counter around solve(problem), {args.repeat} runs, median/min/max")
-    print(f"{'problem':24s} {'N':>4s} {'t_f (s)':>14s} {'median s':>9s} {'min s':>7s} "
-          f"{'max s':>7s} {'iter':>6s} {'defect':>9s} {'refinement':>28s}")
-    for f in files:
-        p = load_problem(f)
-        times, sol = [], None
+          f"python {platform.python_version()}, load average "
+          f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    print(f"timing: time.perf_counter (wall) and time.process_time (cpu) around solve(problem), "
+          f"{args.repeat} runs")
+    print(f"{'problem':24s} {'N':>4s} {'t_f (s)':>12s} {'wall med':>8s} {'min':>6s} "
+          f"{'max':>6s} {'cpu med':>7s} {'iter':>5s} {'defect':>8s} {'disc.err':>8s} "
+          f"{'refinement':>27s}  objective")
+    for f, p in cases:
+        times, cpus, sol = [], [], None
         for _ in range(args.repeat):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             sol = solve(p)
             times.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
         ref = sol.stats["refinement"]["method"]
-        print(f"{p.name:24s} {p.solver.intervals:4d} {sol.final_time_s:14.7g} "
-              f"{statistics.median(times):9.3f} {min(times):7.3f} {max(times):7.3f} "
-              f"{sol.stats['iterations']:6d} {sol.verification.integration_defect:9.2e} "
-              f"{ref:>28s}")
-        if p.objective.kind.value != "minimum_time":
-            print(f"{'':24s}      objective = {sol.objective:.7g}")
+        disc = sol.stats.get("discretisation", {}).get("relative_error_estimate")
+        print(f"{p.name:24s} {p.solver.intervals:4d} {sol.final_time_s:12.7g} "
+              f"{statistics.median(times):8.3f} {min(times):6.2f} {max(times):6.2f} "
+              f"{statistics.median(cpus):7.3f} {sol.stats['iterations']:5d} "
+              f"{sol.verification.integration_defect:8.1e} "
+              f"{'-' if disc is None else f'{disc:.1e}':>8s} {ref:>27s}  "
+              f"{sol.objective:.7g} {sol.summary().get('objective_unit', '')}", flush=True)
     return 0
 
 

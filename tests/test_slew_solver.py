@@ -58,6 +58,22 @@ def test_b1a_solution_is_a_true_rotation_to_target(b1a):
     assert quat_angle(quat_error(target, q[-1])) < 1e-7
 
 
+def test_summary_states_optimum_multistart_and_discretisation(b1a):
+    """B1a has two optima among the starts: the eigenaxis stationary point 2 sqrt(pi) (where
+    the eigenaxis start stays) and the published 3.2431 (every perturbed start)."""
+    s = b1a.summary()
+    ms = s["multistart_summary"]
+    assert ms["starts"] == 6 and ms["converged"] == 6 and ms["reached_best"] == 5
+    assert len(ms["distinct_optima"]) == 2
+    assert ms["distinct_optima"][1] == pytest.approx(2 * np.sqrt(np.pi), rel=1e-3)
+    assert ms["relative_spread"] == pytest.approx(2 * np.sqrt(np.pi) / ms["distinct_optima"][0]
+                                                  - 1, rel=1e-3)
+    assert "best of 6 starts" in ms["statement"]
+    assert s["optimality"]["optimal"] is True
+    # switching times optimised exactly: only the RK4 arc error remains
+    assert s["discretisation"]["error_estimate"] < 1e-7
+
+
 def test_eigenaxis_time_closed_form():
     p = single_axis(J_axis=2.0, u_max=0.5, angle_rad=np.pi / 2)
     s = solve(p)

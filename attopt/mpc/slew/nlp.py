@@ -12,6 +12,7 @@ non-negative, which selects the target representative ``+q_f``. The caller flips
 from __future__ import annotations
 
 import logging
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import casadi as ca
@@ -22,6 +23,11 @@ from attopt.dynamics.symbolic import quat_error_expr, quat_to_dcm_expr
 from attopt.problem.spec import ConeKind, Method, ObjectiveKind
 
 __all__ = ["SlewNLP", "build_nlp"]
+
+# per-(problem, plant, margins, scaling) interval functions and their derivative blocks: the
+# expensive symbolic part of a build, shared by every grid of one solve (the entry holds the
+# problem and plant, so their ids cannot be reused while it lives)
+_BLOCK_CACHE: OrderedDict = OrderedDict()
 
 
 @dataclass
@@ -276,19 +282,10 @@ def _tail_function(problem, plant, margins, sx):
     return F, np.concatenate([np.ravel(a) for a in lo]), np.concatenate([np.ravel(a) for a in up])
 
 
-def _structured_derivatives(F, Ftail, *, N, nx, nu, d, free_time, sT, frac, energy_weight,
-                            w, P, g, n_g):
-    """``jac_g`` and ``hess_lag`` Functions for IPOPT assembled interval by interval.
-
-    The constraint Jacobian and the Hessian of the Lagrangian of a multiple-shooting /
-    collocation NLP are block-sparse: interval ``k`` couples only ``(X_k, Xc_k, U_k, X_{k+1})``
-    and the final time. Their blocks are computed by small SX functions of one interval
-    (symbolic Jacobian and Hessian of its constraints and Lagrangian, evaluated for all intervals
-    at once through ``map``) and scattered into the global sparse matrices by a constant sparse
-    matrix. This is the same exact Hessian CasADi would derive from the whole MX graph, at a
-    fraction of the evaluation cost (the whole-graph Hessian needs one forward-over-reverse
-    sweep of every interval per colour of the global sparsity, about 20 here).
-    """
+def _block_functions(F, Ftail, *, nx, nu, d, free_time, sT, energy_weight, n_p):
+    """The per-interval SX Jacobian and Lagrangian-Hessian functions of
+    :func:`_structured_derivatives` (independent of the grid, so built once per problem and
+    margins) and their sparsity patterns."""
     n_def, n_path = F.size1_out(0), F.size1_out(1)
     n_r = n_def + n_path
     nT = 1 if free_time else 0
@@ -308,15 +305,35 @@ def _structured_derivatives(F, Ftail, *, N, nx, nu, d, free_time, sT, frac, ener
     FJ = ca.Function("interval_jac", args, [ca.vertcat(*Jb.nonzeros())])
     FH = ca.Function("interval_hess", args + [lam_r, sigma],
                      [ca.vertcat(*Hb.nonzeros()) if Hb.nnz() else ca.SX(0, 1)])
-    XNs, Pt = ca.SX.sym("XN", nx), ca.SX.sym("p", P.numel())
+    XNs, Pt = ca.SX.sym("XN", nx), ca.SX.sym("p", n_p)
     gt = Ftail(XNs, Pt)
-    n_t = gt.numel()
-    lam_t = ca.SX.sym("lam_t", n_t)
+    lam_t = ca.SX.sym("lam_t", gt.numel())
     Jt = ca.jacobian(gt, XNs)
     Ht = ca.triu(ca.hessian(ca.dot(lam_t, gt), XNs)[0])
     FJt = ca.Function("tail_jac", [XNs, Pt], [ca.vertcat(*Jt.nonzeros())])
     FHt = ca.Function("tail_hess", [XNs, Pt, lam_t],
                       [ca.vertcat(*Ht.nonzeros()) if Ht.nnz() else ca.SX(0, 1)])
+    return {"FJ": FJ, "FH": FH, "FJt": FJt, "FHt": FHt, "n_def": n_def, "n_path": n_path,
+            "J": Jb.sparsity().get_triplet(), "H": Hb.sparsity().get_triplet(),
+            "Jt": Jt.sparsity().get_triplet(), "Ht": Ht.sparsity().get_triplet()}
+
+
+def _structured_derivatives(blocks, *, N, nx, nu, d, free_time, frac, w, P, g, n_g):
+    """``jac_g`` and ``hess_lag`` Functions for IPOPT assembled interval by interval.
+
+    The constraint Jacobian and the Hessian of the Lagrangian of a multiple-shooting /
+    collocation NLP are block-sparse: interval ``k`` couples only ``(X_k, Xc_k, U_k, X_{k+1})``
+    and the final time. Their blocks are computed by small SX functions of one interval
+    (symbolic Jacobian and Hessian of its constraints and Lagrangian, evaluated for all intervals
+    at once through ``map``) and scattered into the global sparse matrices by a constant sparse
+    matrix. This is the same exact Hessian CasADi would derive from the whole MX graph, at a
+    fraction of the evaluation cost (the whole-graph Hessian needs one forward-over-reverse
+    sweep of every interval per colour of the global sparsity, about 20 here).
+    """
+    n_def, n_path = blocks["n_def"], blocks["n_path"]
+    n_r = n_def + n_path
+    nT = 1 if free_time else 0
+    FJ, FH, FJt, FHt = blocks["FJ"], blocks["FH"], blocks["FJt"], blocks["FHt"]
 
     # global indices of the block entries
     o_X = nT
@@ -358,16 +375,16 @@ def _structured_derivatives(F, Ftail, *, N, nx, nu, d, free_time, sT, frac, ener
         return sp, Smat
 
     # Jacobian: block entries (interval-major: entry e of interval k is at k * nnz + e)
-    jr, jc = Jb.sparsity().get_triplet()
+    jr, jc = blocks["J"]
     entries = [(np.stack([row_of(r) for r in jr], 1).ravel() if jr else np.zeros(0),
                 np.stack([col_of(c) for c in jc], 1).ravel() if jc else np.zeros(0))]
-    tr, tc = Jt.sparsity().get_triplet()
+    tr, tc = blocks["Jt"]
     entries.append((n_r * N + np.array(tr, dtype=int), o_X + N * nx + np.array(tc, dtype=int)))
     spJ, SJ = scatter(n_g, w.numel(), entries, False)
-    hr, hc = Hb.sparsity().get_triplet()
+    hr, hc = blocks["H"]
     hentries = [(np.stack([col_of(r) for r in hr], 1).ravel() if hr else np.zeros(0),
                  np.stack([col_of(c) for c in hc], 1).ravel() if hc else np.zeros(0))]
-    thr, thc = Ht.sparsity().get_triplet()
+    thr, thc = blocks["Ht"]
     hentries.append((o_X + N * nx + np.array(thr, dtype=int),
                      o_X + N * nx + np.array(thc, dtype=int)))
     spH, SH = scatter(w.numel(), w.numel(), hentries, True)
@@ -434,7 +451,22 @@ def build_nlp(problem, plant, N: int, *, T_scale: float, w_scale: float,
     sT = T_scale if free_time else 1.0
 
     margins = dict(margins or {})
-    F, plo, pup = _interval_function(problem, plant, d, M, margins, sx, su)
+    ew = {ObjectiveKind.MINIMUM_TIME: 0.0, ObjectiveKind.MINIMUM_ENERGY: 1.0}.get(
+        obj.kind, obj.energy_weight / sT if obj.kind is ObjectiveKind.WEIGHTED else 0.0)
+    key = (id(problem), id(plant), d, M, tuple(sorted(margins.items())), sx.tobytes(),
+           su.tobytes(), free_time, float(sT), float(ew))
+    hit = _BLOCK_CACHE.get(key)
+    if hit is not None and hit[0] is problem and hit[1] is plant:
+        _BLOCK_CACHE.move_to_end(key)
+        F, plo, pup, Ftail, tlo, tup, blocks = hit[2]
+    else:
+        F, plo, pup = _interval_function(problem, plant, d, M, margins, sx, su)
+        Ftail, tlo, tup = _tail_function(problem, plant, margins, sx)
+        blocks = _block_functions(F, Ftail, nx=nx, nu=nu, d=d, free_time=free_time, sT=sT,
+                                  energy_weight=ew, n_p=nx + 8)
+        _BLOCK_CACHE[key] = (problem, plant, (F, plo, pup, Ftail, tlo, tup, blocks))
+        while len(_BLOCK_CACHE) > 16:
+            _BLOCK_CACHE.popitem(last=False)
     n_def = F.size1_out(0)
 
     # --- variables --------------------------------------------------------------------------
@@ -466,7 +498,6 @@ def build_nlp(problem, plant, N: int, *, T_scale: float, w_scale: float,
         g.append(ca.vec(path))
         lbg.append(np.tile(plo, N))
         ubg.append(np.tile(pup, N))
-    Ftail, tlo, tup = _tail_function(problem, plant, margins, sx)
     g.append(Ftail(Xs[:, N], P))
     lbg.append(tlo)
     ubg.append(tup)
@@ -503,11 +534,9 @@ def build_nlp(problem, plant, N: int, *, T_scale: float, w_scale: float,
         ipopt.update({"ipopt.print_level": 5, "print_time": True})
     ipopt.update(ipopt_options or {})
     if graph == "structured":
-        ew = {ObjectiveKind.MINIMUM_TIME: 0.0, ObjectiveKind.MINIMUM_ENERGY: 1.0}.get(
-            obj.kind, obj.energy_weight / sT if obj.kind is ObjectiveKind.WEIGHTED else 0.0)
         jac_fn, hess_fn = _structured_derivatives(
-            F, Ftail, N=N, nx=nx, nu=nu, d=d, free_time=free_time, sT=sT, frac=frac,
-            energy_weight=ew, w=w, P=P, g=nlp["g"], n_g=nlp["g"].numel())
+            blocks, N=N, nx=nx, nu=nu, d=d, free_time=free_time, frac=frac, w=w, P=P,
+            g=nlp["g"], n_g=nlp["g"].numel())
         ipopt.update({"jac_g": jac_fn, "hess_lag": hess_fn})
     solver = ca.nlpsol("slew", "ipopt", nlp, ipopt)
     return SlewNLP(solver, N, free_time, nx, nu, d, sx, su, sT, lbx, ubx,

@@ -113,6 +113,7 @@ class _Context:
         """Solve ``nlp`` from ``(T, X, U)`` (and multipliers ``lam = (lam_x, lam_g)`` of this
         grid when warm); the solution's multipliers are kept in ``self.lam`` with its NLP."""
         t0 = time.perf_counter()
+        c0 = time.process_time()
         lbx, ubx = nlp.bounds_with_initial_state(self.x0, self.x_final)
         w0 = nlp.pack(T, X, U)
         kw = {} if lam is None else {"lam_x0": lam[0], "lam_g0": lam[1]}
@@ -133,7 +134,8 @@ class _Context:
             f = f * nlp.sT  # the NLP minimises the weighted cost divided by the time scale
         self.stages.append({"stage": label, "status": status, "iterations": it,
                             "objective": f, "final_time_s": float(T_opt),
-                            "time_s": time.perf_counter() - t0})
+                            "time_s": time.perf_counter() - t0,
+                            "cpu_s": time.process_time() - c0})
         _log.info("%s: %s, t_f %.9g s, %d iterations, %.2f s (elapsed %.1f s)", label, status,
                   T_opt, it, time.perf_counter() - t0, time.perf_counter() - self.t0)
         ok = status in _OK and np.all(np.isfinite(Xo)) and np.all(np.isfinite(Uo))

@@ -131,13 +131,11 @@ def verify_trajectory(problem, plant, t_nodes, X, U, *, q_f, tolerance, samples=
     if len(xl) and np.any(np.isfinite(xl) | np.isfinite(xu)):
         margins["actuator_state_bounds"] = float(np.min(np.minimum(x_fine[:, ia] - xl,
                                                                    xu - x_fine[:, ia])))
-    for c in plant.constraints:
-        vals = []
-        k_of = np.clip(np.searchsorted(t_nodes, t_fine, side="right") - 1, 0, len(U) - 1)
-        for i in range(0, len(t_fine)):
-            g = np.asarray(c.fn(x_fine[i], U[k_of[i]], t_fine[i])).ravel()
-            vals.append(np.min(np.minimum(g - np.array(c.lower), np.array(c.upper) - g)))
-        margins[c.name] = float(np.min(vals))
+    k_of = np.clip(np.searchsorted(t_nodes, t_fine, side="right") - 1, 0, len(U) - 1)
+    for c in plant.constraints:  # every dense sample in one mapped call
+        G = np.asarray(c.fn.map(len(t_fine))(x_fine.T, np.asarray(U)[k_of].T, t_fine[None, :]))
+        lo, hi = np.array(c.lower, dtype=float)[:, None], np.array(c.upper, dtype=float)[:, None]
+        margins[c.name] = float(np.min(np.minimum(G - lo, hi - G)))
     violations = {k: max(0.0, -v) for k, v in margins.items()}
     return Verification(defect, att_err, rate_err, violations, margins,
                         max(violations.values(), default=0.0), t_fine,
