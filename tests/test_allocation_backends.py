@@ -118,7 +118,7 @@ def test_status_enum_compat_with_former_strings():
     alloc = WheelAllocator(PYR)
     r = alloc.allocate([0.3, 0, 0])
     assert r.status is AllocationStatus.SCALED and r.status.saturated
-    assert r.status.startswith("saturated")          # str enum: former string tests hold
+    assert r.status.startswith("saturated")          # StrEnum: former string tests hold
     assert r.detail == "saturated: direction kept, scaled by 0.7698 (facet vertex)"
     z = alloc.allocate([0, 0, 0])
     assert z.status is AllocationStatus.ZERO_COMMAND and z.status == "zero command"

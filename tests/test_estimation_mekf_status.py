@@ -21,5 +21,5 @@ def test_update_status_members_and_details():
     r = f.update_vector([0, 0, 1.0], [0, 1.0, 0], 1e-3)
     assert r.status is UpdateStatus.REJECTED and r.status == "rejected"
     assert r.detail.startswith("gated out: NIS") and r.nis > 1e3
-    # str-enum members hash like their strings: tables keyed by the former strings still work
+    # StrEnum members hash like their strings: tables keyed by the former strings still work
     assert {"missing": 0, "accepted": 1, "rejected": 2, "reset": 3}[UpdateStatus.RESET] == 3

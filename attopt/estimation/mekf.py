@@ -147,13 +147,13 @@ class MEKFConfig:
                                 f"{v!r}", field=name)
 
 
-class UpdateStatus(str, enum.Enum):
+class UpdateStatus(enum.StrEnum):
     """Outcome of one measurement update (:attr:`UpdateResult.detail` says why).
 
-    A ``str`` enum: each member compares and hashes equal to its former status string
-    (``"accepted"``, ...), so ``res.status == "rejected"`` and tables keyed by those strings
-    keep working; ``str()`` gives the qualified name (``"UpdateStatus.REJECTED"``), JSON the
-    value.
+    A ``StrEnum``: each member is its former status string (``"accepted"``, ...) for
+    comparison, hashing, ``str()``, numpy conversion and JSON, so ``res.status == "rejected"``,
+    ``np.array(statuses) == "rejected"`` and tables keyed by those strings keep working; test
+    the member with ``is`` or ``.name``.
     """
 
     ACCEPTED = "accepted"   # gated in and applied

@@ -18,13 +18,13 @@ class Saturation(enum.Enum):
     LEAST_ERROR = "least_error"
 
 
-class AllocationStatus(str, enum.Enum):
+class AllocationStatus(enum.StrEnum):
     """Outcome class of one allocation; :attr:`AllocationResult.detail` says how it was reached.
 
-    A ``str`` enum: each member compares and hashes equal to its value, so code written against
-    the former status strings (``r.status == "zero command"``, ``r.status.startswith(
-    "saturated")``) keeps working; ``str()`` gives the qualified name
-    (``"AllocationStatus.SCALED"``), JSON the value.
+    A ``StrEnum``: each member is its value for comparison, hashing, ``str()`` and JSON, so code
+    written against the former status strings (``r.status == "zero command"``,
+    ``r.status.startswith("saturated")``) keeps working; test the member with ``is`` or
+    ``.name``.
 
     ``SOLVED``        the target is reproduced within the tolerance, minimum effort
     ``SCALED``        saturated: the direction is kept, ``M u = scale * T`` with the largest
