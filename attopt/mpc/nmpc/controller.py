@@ -25,7 +25,7 @@ from attopt.mpc.nmpc.formulation import build_formulation
 from attopt.mpc.nmpc.nlp import OCPNLP
 from attopt.mpc.nmpc.qp import make_engine
 from attopt.mpc.nmpc.result import Fallback, NMPCStep, StepStatus
-from attopt.mpc.nmpc.rti import prepare_function
+from attopt.mpc.nmpc.rti import condensed_qp_function, prepare_function
 from attopt.mpc.nmpc.spec import NMPCSolver, NMPCSpec
 
 __all__ = ["NMPC"]
@@ -48,8 +48,8 @@ class NMPC:
     ----------
     functions : name -> ``casadi.Function`` of the symbolic pieces (``F``, ``residual``,
         ``stage``, ``node``, ``stage_constraints``, ``node_constraints``, ``soft_constraints``,
-        ``prepare`` -- the stacked linearisation of the whole horizon, :mod:`.rti` -- and
-        ``safe_law_model``)
+        ``prepare`` -- the stacked linearisation of the whole horizon --, ``condensed_qp`` --
+        the condensed QP data of one preparation, :mod:`.rti` -- and ``safe_law_model``)
     formulation : the :class:`~attopt.mpc.nmpc.formulation.Formulation`
     n_steps, n_fallbacks, n_shifted, n_safe, n_failures : counters
     """
@@ -74,6 +74,7 @@ class NMPC:
         else:
             self._nlp = OCPNLP(form, spec)
             self.functions["prepare"] = prepare_function(form)
+        self.functions["condensed_qp"] = condensed_qp_function(form, self.functions["prepare"])
         self.set_reference(reference)
         self.reset()
 
@@ -106,6 +107,9 @@ class NMPC:
         self._prep_time = 0.0
         self._plan = None  # (t, X, U, S)
         self._consecutive = 0
+        reset = getattr(self._engine, "reset_warm_start", None)
+        if reset is not None:
+            reset()
         self.n_steps = self.n_fallbacks = self.n_shifted = self.n_safe = self.n_failures = 0
 
     def step(self, t_s, x) -> NMPCStep:
@@ -226,6 +230,9 @@ class NMPC:
                         float(np.max(S, initial=0.0)))
 
     def _set_shifted(self, X, U, S, t_s):
+        shift = getattr(self._engine, "shift_warm_start", None)
+        if shift is not None:
+            shift()
         self._Xbar = np.vstack([X[1:], X[-1:]])
         self._Ubar = np.vstack([U[1:], U[-1:]])
         self._Sbar = np.vstack([S[1:], S[-1:]]) if S.size else S

@@ -67,8 +67,35 @@ class DenseEngine:
         else:
             raise SpecError(f"DenseEngine takes DAQP or QPSOLVERS, not {backend}",
                             field="qp_backend")
-        m = int(self.condenser.keep.sum())
-        self._sense = np.zeros(self.condenser.n_v + m, dtype=np.int32)
+        c = self.condenser
+        m = int(c.keep.sum())
+        self._cold = np.zeros(c.n_v + m, dtype=np.int32)
+        self._sense = None  # warm start: DAQP working set (1 upper active, 3 lower active)
+        N, nu, ns = form.N, form.n_u, form.n_s
+        keep = c.keep
+        nh, ncn = N * form.n_h, N * form.n_c
+        # blocks of the sense vector that shift by one stage: (start, length, per-stage size)
+        kh, kc, ks = (int(keep[:nh].sum()), int(keep[nh:nh + ncn].sum()),
+                      int(keep[nh + ncn:].sum()))
+        o = c.n_v
+        self._blocks = [(0, N * nu, nu), (N * nu, N * ns, ns), (o, kh, kh // N),
+                        (o + kh, kc, kc // N), (o + kh + kc, ks, ks // N)]
+
+    def shift_warm_start(self) -> None:
+        """Shift the stored working set by one stage (the RTI shift of the iterate)."""
+        s = self._sense
+        if s is None:
+            return
+        s = s.copy()
+        for start, n, per in self._blocks:
+            if n and per:
+                blk = s[start:start + n].copy()
+                s[start:start + n - per] = blk[per:]
+        self._sense = s
+
+    def reset_warm_start(self) -> None:
+        """Forget the working set (cold start next)."""
+        self._sense = None
 
     def prepare(self, Xbar, Ubar, P):
         data = self.condenser.condense(Xbar, Ubar, P)
@@ -81,9 +108,20 @@ class DenseEngine:
         if self.backend is QPBackend.DAQP:
             bu = np.concatenate([data.ubv, ubA])
             bl = np.concatenate([data.lbv, lbA])
-            v, _, flag, info = self._daqp(data.H, g, data.L, bu, bl, self._sense,
+            sense = self._cold if self._sense is None else self._sense
+            v, _, flag, info = self._daqp(data.H, g, data.L, bu, bl, sense.copy(),
                                           iter_limit=self.iter_limit, primal_tol=1e-10)
-            return v, flag >= 1, f"daqp exitflag {flag}", int(info.get("iterations", 0))
+            it = int(info.get("iterations", 0))
+            if flag < 1 and self._sense is not None:  # retry from a cold start
+                v, _, flag, info = self._daqp(data.H, g, data.L, bu, bl, self._cold.copy(),
+                                              iter_limit=self.iter_limit, primal_tol=1e-10)
+                it += int(info.get("iterations", 0))
+            if flag >= 1:
+                lam = info["lam"]
+                self._sense = np.where(lam > 0, 1, np.where(lam < 0, 3, 0)).astype(np.int32)
+            else:
+                self._sense = None
+            return v, flag >= 1, f"daqp exitflag {flag}", it
         qps = self._qps
         fin_u, fin_l = np.isfinite(ubA), np.isfinite(lbA)
         Gm = np.concatenate([data.L[fin_u], -data.L[fin_l]])

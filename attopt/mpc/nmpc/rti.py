@@ -15,7 +15,9 @@ by the controller at the node times of the step that will use them.
    ``B_k = dF/du``, the defect ``d_k = F(xbar_k, ubar_k, p_k) - xbar_{k+1}``, ``r_k = r_s``,
    ``Rx_k``, ``ru_k = r_u``, ``Ru_k``, ``h_k``, ``Hx_k``, ``Hu_k``; for k = 1..N
    ``node(xbar_k, p_k)`` giving ``re_k = r_e``, ``Rex_k``, ``c_k``, ``Cx_k``, ``cs_k``,
-   ``CSx_k``. (One SX function, ``functions['prepare']``, returns all of them.)
+   ``CSx_k``. (One SX function, ``functions['prepare']``, returns all of them; steps 1-5
+   together are the MX function ``functions['condensed_qp']``, equal to the numpy
+   :class:`Condenser` to rounding.)
 2. Condensing. With ``n_col = n_x + N n_u + 1`` define ``G_k`` (n_x x n_col) by ``G_0 = [I, 0,
    0]`` and ``G_{k+1} = A_k G_k + [0, E_k(B_k), d_k]`` where ``E_k(B_k)`` puts ``B_k`` in the
    columns ``n_x + k n_u .. n_x + (k+1) n_u``. Then, for ``zeta = [dx0; dU; 1]``
@@ -68,7 +70,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-__all__ = ["RTIData", "prepare_function", "Condenser"]
+__all__ = ["RTIData", "prepare_function", "condensed_qp_function", "Condenser"]
 
 _VECTORS = frozenset({"d", "r", "ru", "h", "re", "c", "cs"})
 
@@ -88,6 +90,77 @@ def prepare_function(form) -> ca.Function:
     names = ["A", "B", "d", "r", "Rx", "ru", "Ru", "h", "Hx", "Hu",
              "re", "Rex", "c", "Cx", "cs", "CSx"]
     return ca.Function("prepare", [X, U, P], outs, ["Xbar", "Ubar", "P"], names)
+
+
+def condensed_qp_function(form, prepare: ca.Function | None = None) -> ca.Function:
+    """Preparation steps 1-5 as one MX ``Function('condensed_qp', [Xbar, Ubar, P], [H, g0, Gx,
+    L, lb0, ub0, E, lbv, ubv, G])`` (shapes as :class:`RTIData`, ``G`` stacked as
+    ((N+1) n_x, n_col)); the same maths as :class:`Condenser` (numpy), for code generation."""
+    f = form
+    N, nx, nu, ns, npar = f.N, f.n_x, f.n_u, f.n_s, f.n_p
+    prepare = prepare or prepare_function(form)
+    X, U, P = ca.MX.sym("Xbar", nx, N + 1), ca.MX.sym("Ubar", nu, N), ca.MX.sym("P", npar, N + 1)
+    o = dict(zip(prepare.name_out(), prepare(X, U, P)))
+    nc = nx + N * nu + 1
+
+    def blk(name, k, m):
+        return o[name][:, k * m:(k + 1) * m]
+
+    G = [ca.horzcat(ca.MX.eye(nx), ca.MX(nx, N * nu + 1))]
+    for k in range(N):
+        ins = ca.horzcat(ca.MX(nx, nx + k * nu), blk("B", k, nu), ca.MX(nx, (N - k - 1) * nu),
+                         o["d"][:, k])
+        G.append(blk("A", k, nx) @ G[k] + ins)
+    e_c = ca.horzcat(ca.MX(1, nc - 1), ca.MX.ones(1, 1))
+    M = []
+    for k in range(1, N + 1):
+        R, rr = (blk("Rx", k, nx), o["r"][:, k]) if k < N else (blk("Rex", N - 1, nx),
+                                                               o["re"][:, N - 1])
+        M.append(R @ G[k] + rr @ e_c)
+    M = ca.vertcat(*M)
+    Q = M.T @ M
+    iX, iU = list(range(nx)), list(range(nx, nx + N * nu))
+    RtR = ca.diagcat(*[blk("Ru", k, nu).T @ blk("Ru", k, nu) for k in range(N)])
+    Rtr = ca.vertcat(*[blk("Ru", k, nu).T @ o["ru"][:, k] for k in range(N)])
+    HU = 2 * Q[iU, iU] + 2 * RtR
+    gU = 2 * Q[iU, nc - 1] + 2 * Rtr
+    H = ca.diagcat(HU, 2 * f.eps * ca.MX.eye(N * ns)) if ns else HU
+    g0 = ca.vertcat(gU, f.rho * ca.MX.ones(N * ns, 1))
+    Gx = ca.vertcat(2 * Q[iU, iX], ca.MX(N * ns, nx))
+    rows = []
+    for k in range(N):
+        if f.n_h:
+            Hu = ca.horzcat(ca.MX(f.n_h, nx + k * nu), blk("Hu", k, nu),
+                            ca.MX(f.n_h, (N - k - 1) * nu), o["h"][:, k])
+            rows.append((blk("Hx", k, nx) @ G[k] + Hu, None))
+    for k in range(1, N + 1):
+        if f.n_c:
+            rows.append((blk("Cx", k - 1, nx) @ G[k] + o["c"][:, k - 1] @ e_c, None))
+    for k in range(1, N + 1):
+        if ns:
+            rows.append((blk("CSx", k - 1, nx) @ G[k] + o["cs"][:, k - 1] @ e_c, k))
+    Lfull, Ls = [], []
+    for r, k in rows:
+        Lfull.append(r)
+        S = ca.DM(r.size1(), N * ns)
+        if k is not None:
+            for j in range(ns):
+                S[j, (k - 1) * ns + j] = -1.0
+        Ls.append(S)
+    keep = Condenser._keep_mask(form)
+    idx = [int(i) for i in np.flatnonzero(keep)]
+    Lf = ca.vertcat(*Lfull)[idx, :] if Lfull else ca.MX(0, nc)
+    LS = ca.vertcat(*Ls)[idx, :] if Ls else ca.DM(0, N * ns)
+    lo, up = Condenser._row_bounds(form)
+    l = Lf[:, nc - 1]
+    L = ca.horzcat(Lf[:, iU], LS)
+    lbv = ca.vertcat(ca.vec(ca.repmat(ca.DM(f.u_lo), 1, N) - U), ca.DM.zeros(N * ns))
+    ubv = ca.vertcat(ca.vec(ca.repmat(ca.DM(f.u_up), 1, N) - U), ca.DM.inf(N * ns))
+    return ca.Function("condensed_qp", [X, U, P],
+                       [H, g0, Gx, L, ca.DM(lo[keep]) - l, ca.DM(up[keep]) - l, Lf[:, iX], lbv,
+                        ubv, ca.vertcat(*G)],
+                       ["Xbar", "Ubar", "P"],
+                       ["H", "g0", "Gx", "L", "lb0", "ub0", "E", "lbv", "ubv", "G"])
 
 
 @dataclass
@@ -140,11 +213,8 @@ class Condenser:
         self.n_col = nx + N * nu + 1
         self.n_v = N * nu + N * form.n_s
         # bounds of the general rows and which to keep
-        lo = np.concatenate([np.tile(form.h_lo, N), np.tile(form.c_lo, N),
-                             np.full(N * form.n_s, -np.inf)])
-        up = np.concatenate([np.tile(form.h_up, N), np.tile(form.c_up, N),
-                             np.tile(form.cs_up, N)])
-        self.keep = np.isfinite(lo) | np.isfinite(up)
+        lo, up = self._row_bounds(form)
+        self.keep = self._keep_mask(form)
         self.lo, self.up = lo[self.keep], up[self.keep]
         self.iX = slice(0, nx)
         self.iU = slice(nx, nx + N * nu)
@@ -153,6 +223,45 @@ class Condenser:
         self._slack_rows[np.arange(N * ns), np.arange(N * ns)] = -1.0
         self._Hs = 2 * form.eps * np.eye(N * ns)
         self._gs = np.full(N * ns, form.rho)
+        nu = form.n_u
+        # block-diagonal index of the input blocks of H_U, and (stage, row, col) of E_k(B_k)
+        kk, ii, jj = np.meshgrid(np.arange(N), np.arange(nu), np.arange(nu), indexing="ij")
+        self._bd = (kk * nu + ii, kk * nu + jj)
+        self._lo_hc = np.concatenate([np.tile(form.h_lo, N), np.tile(form.c_lo, N)])
+        self._up_hc = np.concatenate([np.tile(form.h_up, N), np.tile(form.c_up, N)])
+        self._u_lo, self._u_up = np.tile(form.u_lo, N), np.tile(form.u_up, N)
+        # augmented recursion buffer: Gh[k] = [G_k; S_k; e_c] with the constant selector rows
+        # S_k (du_k columns) and e_c (constant column), so that G_{k+1} = [A_k, B_k, d_k] Gh[k]
+        self._Gh0 = np.zeros((N + 1, nx + nu + 1, self.n_col))
+        self._Gh0[0, :nx, :nx] = np.eye(nx)
+        for k in range(N + 1):
+            if k < N:
+                self._Gh0[k, nx:nx + nu, nx + k * nu:nx + (k + 1) * nu] = np.eye(nu)
+            self._Gh0[k, -1, -1] = 1.0
+        self._n_hc = N * (form.n_h + form.n_c)
+        self._slack0 = np.zeros(N * ns)
+        self._slack_inf = np.full(N * ns, np.inf)
+        kh = self.keep[:self._n_hc]
+        self._n_hc_kept = int(kh.sum())
+        self._lo_hc_kept, self._up_hc_kept = self._lo_hc[kh], self._up_hc[kh]
+        full = np.vstack([np.zeros((self._n_hc, N * ns)), self._slack_rows])
+        self._slack_rows_kept = full[self.keep]
+
+    @staticmethod
+    def _row_bounds(form):
+        """Bounds of all general rows (before dropping): h (k = 0..N-1), c, cs (k = 1..N)."""
+        N = form.N
+        lo = np.concatenate([np.tile(form.h_lo, N), np.tile(form.c_lo, N),
+                             np.full(N * form.n_s, -np.inf)])
+        up = np.concatenate([np.tile(form.h_up, N), np.tile(form.c_up, N),
+                             np.tile(form.cs_up, N)])
+        return lo, up
+
+    @staticmethod
+    def _keep_mask(form):
+        """Rows kept in the QP: those with at least one finite bound."""
+        lo, up = Condenser._row_bounds(form)
+        return np.isfinite(lo) | np.isfinite(up)
 
     def evaluate(self, Xbar, Ubar, P):
         """Stacked linearisations as a dict of (N, rows, cols) arrays (names of
@@ -177,14 +286,12 @@ class Condenser:
         N, nx, nu, ns = f.N, f.n_x, f.n_u, f.n_s
         o = self.evaluate(Xbar, Ubar, P)
         nc = self.n_col
-        G = np.zeros((N + 1, nx, nc))
-        G[0, :, :nx] = np.eye(nx)
+        Gh = self._Gh0.copy()
         A, B, d = o["A"], o["B"], o["d"]
-        for k in range(N):
-            Gk1 = A[k] @ G[k]
-            Gk1[:, nx + k * nu:nx + (k + 1) * nu] += B[k]
-            Gk1[:, -1] += d[k]
-            G[k + 1] = Gk1
+        At = np.concatenate([A, B, d[:, :, None]], axis=2)  # [A_k, B_k, d_k]
+        for k in range(N):  # G_{k+1} = A_k G_k + [0, E_k(B_k), d_k]
+            np.matmul(At[k], Gh[k], out=Gh[k + 1, :nx])
+        G = Gh[:, :nx]
         # cost rows at nodes 1..N
         R = np.concatenate([o["Rx"][1:], o["Rex"][-1:]], axis=0)  # (N, n_r, nx)
         rr = np.concatenate([o["r"][1:], o["re"][-1:]], axis=0)   # (N, n_r)
@@ -193,15 +300,16 @@ class Condenser:
         M = Mk.reshape(N * f.n_r, nc)
         Q = M.T @ M
         Ru, ru = o["Ru"], o["ru"]
-        HU = 2 * Q[self.iU, self.iU]
-        gU = 2 * Q[self.iU, -1]
-        RtR = np.matmul(np.swapaxes(Ru, 1, 2), Ru)
-        Rtr = np.einsum("kji,kj->ki", Ru, ru)
-        for k in range(N):
-            sl = slice(k * nu, (k + 1) * nu)
-            HU[sl, sl] += 2 * RtR[k]
-        gU += 2 * Rtr.ravel()
-        GU = 2 * Q[self.iU, self.iX]
+        NU = N * nu
+        H = np.zeros((self.n_v, self.n_v))
+        H[:NU, :NU] = 2 * Q[self.iU, self.iU]
+        H[self._bd] += 2 * np.matmul(np.swapaxes(Ru, 1, 2), Ru)
+        gU = 2 * Q[self.iU, -1] + 2 * np.einsum("kji,kj->ki", Ru, ru).ravel()
+        if ns:
+            H[NU:, NU:] = self._Hs
+        g0 = np.concatenate([gU, self._gs])
+        Gx = np.zeros((self.n_v, nx))
+        Gx[:NU] = 2 * Q[self.iU, self.iX]
         # general rows
         rows = []
         if f.n_h:
@@ -215,36 +323,26 @@ class Condenser:
             Lc = o["Cx"] @ G[1:]
             Lc[:, :, -1] += o["c"]
             rows.append(Lc.reshape(N * f.n_c, nc))
-        n_hc = N * (f.n_h + f.n_c)
         if ns:
             Ls = o["CSx"] @ G[1:]
             Ls[:, :, -1] += o["cs"]
             rows.append(Ls.reshape(N * ns, nc))
-        Lfull = np.concatenate(rows, axis=0) if rows else np.zeros((0, nc))
+        Lfull = (np.concatenate(rows, axis=0) if len(rows) > 1 else rows[0]) if rows \
+            else np.zeros((0, nc))
+        Lfull = Lfull[self.keep]
         Lv = np.zeros((Lfull.shape[0], self.n_v))
-        Lv[:, :N * nu] = Lfull[:, self.iU]
+        Lv[:, :NU] = Lfull[:, self.iU]
         if ns:
-            Lv[n_hc:, N * nu:] = self._slack_rows
-        k = self.keep
+            Lv[:, NU:] = self._slack_rows_kept
         lval = Lfull[:, -1]
-        # hard violation at the linearisation point (rows' constant term = value at z)
-        lo_all = np.concatenate([np.tile(f.h_lo, N), np.tile(f.c_lo, N)])
-        up_all = np.concatenate([np.tile(f.h_up, N), np.tile(f.c_up, N)])
-        hv = lval[:n_hc]
-        viol = float(np.max(np.maximum(lo_all - hv, hv - up_all), initial=0.0))
-        ub_u = np.tile(f.u_up, N) - Ubar.ravel()
-        lb_u = np.tile(f.u_lo, N) - Ubar.ravel()
-        viol = max(viol, float(np.max(-ub_u, initial=0.0)), float(np.max(lb_u, initial=0.0)))
-        H = np.zeros((self.n_v, self.n_v))
-        H[:N * nu, :N * nu] = HU
-        if ns:
-            H[N * nu:, N * nu:] = self._Hs
-        g0 = np.concatenate([gU, self._gs])
-        Gx = np.zeros((self.n_v, nx))
-        Gx[:N * nu] = GU
+        # hard violation at the linearisation point (each row's constant = its value at z)
+        hv = lval[:self._n_hc_kept]
+        lb_u = self._u_lo - Ubar.ravel()
+        ub_u = self._u_up - Ubar.ravel()
+        viol = max(0.0, float(np.concatenate([self._lo_hc_kept - hv, hv - self._up_hc_kept,
+                                              -ub_u, lb_u]).max()))
         return RTIData(
-            H=H, g0=g0, Gx=Gx, L=np.ascontiguousarray(Lv[k]), lb0=self.lo - lval[k],
-            ub0=self.up - lval[k], E=np.ascontiguousarray(Lfull[k][:, self.iX]),
-            lbv=np.concatenate([lb_u, np.zeros(N * ns)]),
-            ubv=np.concatenate([ub_u, np.full(N * ns, np.inf)]), G=G,
-            d_max=float(np.max(np.abs(d), initial=0.0)), viol=viol)
+            H=H, g0=g0, Gx=Gx, L=Lv, lb0=self.lo - lval, ub0=self.up - lval,
+            E=np.ascontiguousarray(Lfull[:, self.iX]),
+            lbv=np.concatenate([lb_u, self._slack0]), ubv=np.concatenate([ub_u, self._slack_inf]),
+            G=G, d_max=float(np.max(np.abs(d), initial=0.0)), viol=viol)
