@@ -5,7 +5,7 @@
 # Gyro + star tracker + magnetometer + MEKF navigation.
 # Run:  attopt simulate problems/sim_nadir_dumping.yaml --out out/sim_nadir
 name: sim_nadir_dumping
-description: nadir pointing, 1 orbit, 4-RW pyramid + 0.5 A m^2 rods, momentum dumping, MEKF
+description: nadir pointing, 1 orbit, 4-RW pyramid + 5 A m^2 rods, momentum dumping, MEKF
 seed: 7
 duration_s: 5700
 orbit: {altitude_km: 550, inclination_deg: 97.6, raan_deg: 40, arg_latitude_deg: 0,
@@ -19,7 +19,7 @@ actuators:
     max_torque_Nm: 0.05
     max_momentum_Nms: 0.5
   - type: magnetorquers
-    max_dipole_Am2: 0.5
+    max_dipole_Am2: 5.0
 initial:
   attitude: {quaternion: [0.297157, -0.643433, 0.208538, 0.673947]}  # LVLH at t = 0, 2 deg off about x
   rate_deg_s: [0.0, -0.0627, 0.0]                # the orbit rate about -y

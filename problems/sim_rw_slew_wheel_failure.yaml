@@ -32,7 +32,7 @@ controller:
   rate_hz: 10
   pd: {K_Nm: 1.6, P_Nms: 4.0}
 hardware:
-  reaction_wheels: {delay_samples: 1, lsb: 1.0e-4}
+  - {actuator: reaction_wheels, delay_samples: 1, lsb: 1.0e-4}
 faults:
   - {type: actuator_failure, actuator: reaction_wheels, index: 0, time_s: 20, detection_delay_s: 0.5}
 sensors:

@@ -212,6 +212,7 @@ class ManoeuvreModel(_Strict):
 
 
 class HardwareModel(_Strict):
+    actuator: Literal["reaction_wheels", "cmg", "magnetorquers", "thrusters", "body_torque"]
     delay_samples: Annotated[int, Field(ge=0, le=1000)] = 0
     lsb: NonNeg = 0.0
     modulation: Literal["none", "pwm", "pwpf"] = "none"
@@ -219,14 +220,6 @@ class HardwareModel(_Strict):
     pwpf_Tm_s: PosFloat = 0.15
     pwpf_u_on: PosFloat = 0.45
     pwpf_u_off: NonNeg = 0.15
-
-
-class HardwareSectionModel(_Strict):
-    reaction_wheels: Optional[HardwareModel] = None
-    cmg: Optional[HardwareModel] = None
-    magnetorquers: Optional[HardwareModel] = None
-    thrusters: Optional[HardwareModel] = None
-    body_torque: Optional[HardwareModel] = None
 
 
 class FaultModel(_Strict):
@@ -275,7 +268,7 @@ class ScenarioFile(_Strict):
     environment: SimEnvironmentModel = SimEnvironmentModel()
     controller: Optional[ControllerModel] = None
     manoeuvre: Optional[ManoeuvreModel] = None
-    hardware: HardwareSectionModel = HardwareSectionModel()
+    hardware: List[HardwareModel] = []
     faults: List[FaultModel] = []
     simulation: SimulationModel = SimulationModel()
 

@@ -1,0 +1,262 @@
+"""Closed-loop scenarios: loading and strict errors, the loops of issue 8, outputs and the CLI.
+
+MEKF pointing bound (derived from the sensor noise, stated here and in docs/scenario-schema.md):
+per axis the filter's steady-state error is Farrenkopf's ``sigma_F,i`` (gyro ARW/RRW, star
+tracker ``sigma_cross`` about the two axes across the boresight and ``sigma_roll`` about it,
+its update interval); the PD loop (``J thetaddot + P thetadot + (K/4) theta = P n`` with the
+gyro's white rate noise ``n`` of intensity ``ARW^2``; MRP: ``sigma ~ theta/4``) adds a control
+jitter ``sigma_c^2 = ARW^2 P / (2 K/4)`` per axis. The pointing error norm is bounded by
+``3 s`` at every sample and its RMS by ``1.5 s`` with ``s = sqrt(sum_i sigma_F,i^2 + 3
+sigma_c^2)``.
+"""
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from attopt.cli import main
+from attopt.errors import SpecError
+from attopt.estimation.analytic import farrenkopf_steady_state
+from attopt.scenario.loader import any_scenario_from_dict, load_any_scenario, \
+    validate_scenario_file
+from attopt.simulation.build import SimulationScenario
+from attopt.simulation.run import save_run, simulate, summarise
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = ROOT / "problems"
+SIM_FILES = sorted(PROBLEMS.glob("sim_*.yaml"))
+ARCSEC = np.pi / 180 / 3600
+
+
+def _load(name):
+    with open(PROBLEMS / name) as fh:
+        return yaml.safe_load(fh)
+
+
+def variant(d, **changes):
+    d = copy.deepcopy(d)
+    for path, value in changes.items():
+        node = d
+        keys = path.split("__")
+        for k in keys[:-1]:
+            node = node[int(k)] if isinstance(node, list) else node[k]
+        if value is None:
+            node.pop(keys[-1], None)
+        else:
+            node[keys[-1]] = value
+    return d
+
+
+@pytest.fixture(scope="module")
+def pd():
+    return _load("sim_rw_slew_pd.yaml")
+
+
+@pytest.mark.parametrize("path", SIM_FILES, ids=lambda p: p.name)
+def test_shipped_scenarios_validate(path):
+    text = validate_scenario_file(path)
+    assert "OK" in text and "closed-loop" in text
+
+
+def test_estimation_scenarios_still_validate():
+    for p in PROBLEMS.glob("estimation_*.yaml"):
+        assert "estimation scenario" in validate_scenario_file(p)
+
+
+@pytest.mark.parametrize("changes,field,match", [
+    ({"controller__rate_hz": 3}, "controller.rate_hz", "must divide the loop rate"),
+    ({"controller__pd": None}, "controller", "needs a 'pd' section"),
+    ({"controller__pd__K_Nm": -1}, "controller.pd.K_Nm", ""),
+    ({"controller__pd__K_nm": 1}, "controller.pd", "did you mean 'K_Nm'"),
+    ({"controller__type": "lqr"}, "controller.type", ""),
+    ({"manoeuvre__target": None}, "manoeuvre", "needs a target"),
+    ({"manoeuvre__type": "detumble", "manoeuvre__target": None}, "manoeuvre.type",
+     "flown with controller type 'bdot'"),
+    ({"manoeuvre__target__attitude__angle_deg": None}, "manoeuvre.target.attitude", ""),
+    ({"actuators__0__max_torque_Nm": -0.1}, "actuators[0]", ""),
+    ({"spacecraft__inertia_kg_m2": [1, 2]}, "spacecraft.inertia_kg_m2", ""),
+    ({"initial__rate_deg_s": [0, 0, "x"]}, "initial.rate_deg_s", ""),
+    ({"simulation__rate_hz": 0}, "simulation.rate_hz", ""),
+    ({"simulation__rate_hz": float("nan")}, "simulation.rate_hz", ""),
+    ({"duration_s": 1e300}, "duration_s", ""),
+    ({"output__settle_s": 400}, "output.settle_s", "shorter than duration_s"),
+    ({"output__record_rate_hz": 3}, "output.record_rate_hz", "must divide"),
+    ({"faults": [{"type": "actuator_failure", "actuator": "reaction_wheels", "index": 7,
+                  "time_s": 10}]}, "faults[0].index", "no actuator 7"),
+    ({"faults": [{"type": "actuator_failure", "actuator": "cmg", "index": 0, "time_s": 1}]},
+     "faults[0].actuator", "no cmg"),
+    ({"faults": [{"type": "sensor_outage", "sensor": "star_tracker", "start_s": 5,
+                  "end_s": 9}]}, "faults[0].sensor", "no sensor"),
+    ({"faults": [{"type": "sensor_outage", "sensor": "x", "start_s": 5}]}, "faults[0]",
+     "needs end_s"),
+    ({"hardware": [{"actuator": "reaction_wheels", "delay_samples": -1}]},
+     "hardware[0].delay_samples", ""),
+    ({"hardware": [{"actuator": "reaction_wheels", "modulation": "pwm"}]},
+     "hardware[0].modulation", "for thrusters"),
+    ({"hardware": [{"actuator": "thrusters", "lsb": 0.1}]}, "hardware[0].actuator",
+     "no thrusters"),
+    ({"environment": {"solar_pressure": {"area_m2": 1.0}}}, "environment.solar_pressure",
+     "cp_offset_m"),
+    ({"environment": {"aerodynamic": {"area_m2": -1, "cp_offset_m": [0, 0, 0.1]}}},
+     "environment.aerodynamic.area_m2", ""),
+    ({"estimator__navigation": "mekf"}, "sensors", "gyro"),
+    ({"controller__allocator": "lsq"}, "controller.allocator", ""),
+    ({"attitude": {"profile": "nadir"}}, "<top level>", "not 'attitude'"),
+    ({"controller": None}, "<top level>", "a closed-loop scenario needs 'controller'"),
+])
+def test_bad_inputs_are_one_line_errors_naming_the_field(pd, changes, field, match):
+    with pytest.raises(SpecError, match=match or None) as e:
+        any_scenario_from_dict(variant(pd, **changes), "bad.yaml")
+    msg = str(e.value)
+    assert "\n" not in msg and "bad.yaml" in msg
+    assert e.value.field is not None and e.value.field.startswith(field), e.value.field
+
+
+def test_estimation_scenario_refused_by_simulate(tmp_path, capsys):
+    code = main(["simulate", str(PROBLEMS / "estimation_leo_slew.yaml"), "--out",
+                 str(tmp_path / "o")])
+    assert code == 2 and "attopt estimate" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+# ------------------------------------------------------------------ loops
+def test_perfect_knowledge_slew_reaches_and_holds_the_target(pd, tmp_path):
+    d = variant(pd, duration_s=200)
+    sc = any_scenario_from_dict(d, "pd.yaml")
+    r = simulate(sc)
+    after = r.t_s >= 150
+    assert np.rad2deg(r.err_point_rad[after]).max() < 0.01
+    assert np.rad2deg(r.err_point_rad[0]) == pytest.approx(60, abs=1e-9)
+    # total angular momentum (zero at the start) is conserved by the internal wheel torques
+    from attopt.dynamics.quaternion import quat_rotate_to_inertial
+    H_B = np.array([np.asarray(sc.plant.momentum(x)[0]).ravel() for x in r.x])
+    H_N = quat_rotate_to_inertial(r.block("q_BN"), H_B)
+    assert np.abs(H_N).max() < 1e-12
+    s = save_run(r, tmp_path / "out", plots=False)
+    assert s["pointing_error"]["met_after_settle"] is True
+    assert s["pointing_error"]["settle_time_s"] < 150
+    js = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert js["controller_time"]["mrp_feedback"]["calls"] == 2001
+    head = (tmp_path / "out" / "history.csv").read_text().splitlines()[0].split(",")
+    assert {"t_s", "q_BN_w", "omega_B_x_rad_s", "h_w_4_Nms", "u_tau_w_1_Nm"} <= set(head)
+
+
+def _farrenkopf_bound(sc, K, P):
+    st = sc.sensors["star_tracker"]
+    g = sc.gyro
+    dt = 1.0 / st.rate_hz
+    sig = [farrenkopf_steady_state(s, g.arw_rad_sqrt_s, g.rrw_rad_s_sqrt_s, dt).sigma_att_pre_rad
+           for s in (st.sigma_cross_rad, st.sigma_cross_rad, st.sigma_roll_rad)]
+    sc2 = g.arw_rad_sqrt_s ** 2 * P / (2 * K / 4)
+    return float(np.sqrt(np.sum(np.square(sig)) + 3 * sc2))
+
+
+def test_mekf_pointing_stays_inside_the_bound_from_the_sensor_noise():
+    d = _load("sim_rw_slew_wheel_failure.yaml")
+    d = variant(d, faults=None, hardware=None, duration_s=120, output__settle_s=40,
+                manoeuvre={"type": "hold", "target": {"attitude": {"quaternion": [0, 0, 0, 1]}}})
+    d["actuators"][0].pop("viscous_friction_Nms")
+    d["actuators"][0].pop("coulomb_friction_Nm")
+    sc = any_scenario_from_dict(d, "mekf.yaml")
+    s_bound = _farrenkopf_bound(sc, d["controller"]["pd"]["K_Nm"], d["controller"]["pd"]["P_Nms"])
+    assert 8 * ARCSEC < s_bound < 20 * ARCSEC          # ~12 arcsec for these sensors
+    r = simulate(sc)
+    e = r.err_point_rad[r.t_s >= 40]
+    assert e.max() < 3 * s_bound
+    assert np.sqrt(np.mean(e ** 2)) < 1.5 * s_bound
+    # and the estimate is consistent with the filter's own 3 sigma most of the time
+    ee = r.err_est_rad[r.t_s >= 40]
+    s3 = 3 * np.linalg.norm(r.sigma_att_rad[r.t_s >= 40], axis=1)
+    assert np.mean(ee <= s3) > 0.9
+
+
+@pytest.mark.slow
+def test_wheel_failure_still_converges_with_three_wheels():
+    sc = load_any_scenario(PROBLEMS / "sim_rw_slew_wheel_failure.yaml")
+    r = simulate(sc)
+    s = summarise(r)
+    assert s["pointing_error"]["met_after_settle"] is True          # 0.01 deg after 150 s
+    u = r.input_block("tau_w")
+    assert np.all(u[r.t_s > 20.05, 0] == 0.0)                        # the failed motor
+    assert np.abs(u[r.t_s > 25, 1:]).max() > 1e-3                     # the other three work
+    kinds = [f["type"] for f in s["faults"]]
+    assert kinds == ["actuator_failure", "reconfiguration"]
+    assert s["faults"][1]["time_s"] == pytest.approx(20.5)
+
+
+def test_bdot_detumbles_below_0p1_deg_s_in_bounded_time():
+    d = variant(_load("sim_detumble_bdot.yaml"), duration_s=3000, output__settle_s=2000)
+    r = simulate(any_scenario_from_dict(d, "bdot.yaml"))
+    w = np.rad2deg(np.linalg.norm(r.block("omega_B"), axis=1))
+    assert w[0] == pytest.approx(9.85, abs=0.01)
+    first = r.t_s[np.argmax(w < 0.1)]
+    assert np.any(w < 0.1) and first < 2500
+    # and it stays at B-dot's terminal rate (about twice the orbit rate, 0.13 deg/s) after
+    assert w[r.t_s > first].max() < 0.25
+    # kinetic energy only decreases on average: over each 500 s window
+    E = np.array([0.5 * wi @ np.diag([0.035, 0.036, 0.008]) @ wi
+                  for wi in r.block("omega_B")[::500]])
+    assert np.all(np.diff(E[:4]) < 0)
+
+
+@pytest.mark.slow
+def test_momentum_dumping_keeps_wheel_momenta_bounded():
+    # two orbits of nadir pointing under a body-fixed disturbance whose component along the
+    # orbit normal (-y_B, the axis the body turns about) accumulates in the wheels
+    d = _load("sim_nadir_dumping.yaml")
+    d = variant(d, duration_s=11400, controller__rate_hz=0.5, simulation__rate_hz=0.5,
+                simulation__max_step_s=0.1, output__record_rate_hz=0.5, sensors=None,
+                estimator={"navigation": "truth"},
+                environment__disturbance_Nm=[1e-5, 4e-5, -1e-5],
+                initial__wheel_momentum_Nms=[0, 0, 0, 0],
+                controller__momentum_dumping__rate_hz=0.5)
+    with_d = simulate(any_scenario_from_dict(d, "dump.yaml"))
+    no_d = simulate(any_scenario_from_dict(variant(d, controller__momentum_dumping=None),
+                                           "nodump.yaml"))
+    A = with_d.extra["scenario"].problem.actuators[0].spec.axes_B
+
+    def hnorm(r, orbit):
+        sel = (r.t_s >= orbit * 5700) & (r.t_s < (orbit + 1) * 5700)
+        return np.linalg.norm(r.block("h_w")[sel] @ A.T, axis=1).max()
+    # without dumping the orbit-normal disturbance accumulates: 4e-5 N m x 5700 s per orbit
+    grow = hnorm(no_d, 1) - hnorm(no_d, 0)
+    assert grow > 0.7 * 4e-5 * 5700
+    # with dumping the momentum stays bounded: the second orbit's peak within 20 % of the
+    # first's (the field geometry differs from orbit to orbit), a tenth of the undumped one
+    assert hnorm(with_d, 1) < 1.2 * hnorm(with_d, 0)
+    assert hnorm(with_d, 1) < 0.1 * hnorm(no_d, 1)
+    assert with_d.extra["scenario"].model.controller.momentum_dumping is not None
+
+
+def test_cli_simulate_writes_results(pd, tmp_path, capsys):
+    d = variant(pd, duration_s=60, output__settle_s=30, output__pointing_requirement_deg=None)
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(d))
+    out = tmp_path / "res"
+    assert main(["simulate", str(f), "--out", str(out), "-q"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"history.csv", "history.npz", "summary.json", "pointing.png", "actuators.png",
+            "rates.png", "estimation.png", "timing.png", "sky.png"} <= names
+    assert main(["simulate", str(f), "--out", str(out)]) == 2          # taken, no --force
+    assert "--force" in capsys.readouterr().err
+    assert main(["check", str(f)]) == 0
+    d = variant(d, controller__pd__K_Nm="fast")
+    f.write_text(yaml.safe_dump(d))
+    assert main(["check", str(f)]) == 2
+
+
+def test_requirement_missed_is_exit_1_with_results(pd, tmp_path):
+    d = variant(pd, duration_s=60, output__settle_s=30)        # 0.01 deg not met after 30 s
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(d))
+    assert main(["simulate", str(f), "--out", str(tmp_path / "r"), "--no-plots", "-q"]) == 1
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert s["pointing_error"]["met_after_settle"] is False
+
+
+def test_simulation_scenario_from_yaml_refuses_estimation():
+    with pytest.raises(SpecError, match="attopt estimate"):
+        SimulationScenario.from_yaml(PROBLEMS / "estimation_nadir_sun_mag.yaml")
