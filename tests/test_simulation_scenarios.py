@@ -260,3 +260,63 @@ def test_requirement_missed_is_exit_1_with_results(pd, tmp_path):
 def test_simulation_scenario_from_yaml_refuses_estimation():
     with pytest.raises(SpecError, match="attopt estimate"):
         SimulationScenario.from_yaml(PROBLEMS / "estimation_nadir_sun_mag.yaml")
+
+
+# ------------------------------------------------------------------ NMPC in the loop
+def _nmpc_scenario(**changes):
+    d = variant(_load("sim_rw_slew_nmpc.yaml"), **changes)
+    return any_scenario_from_dict(d, "nmpc.yaml")
+
+
+def test_nmpc_slew_with_mekf_meets_its_requirement():
+    sc = _nmpc_scenario(duration_s=80, output__settle_s=40)
+    r = simulate(sc)
+    s = summarise(r)
+    assert s["pointing_error"]["met_after_settle"] is True           # 0.02 deg after 40 s
+    assert s["counters"]["nmpc"]["statuses"] == {"solved": 161}
+    assert s["counters"]["fallbacks"]["nmpc"] == 0
+    assert np.abs(r.input_block("tau_w")).max() <= 0.1 + 1e-12
+
+
+def test_nmpc_failure_mid_run_falls_back_and_is_counted():
+    # a QP backend that fails on NMPC steps 20..23 (t = 9.5 ... 11 s): the controller applies
+    # its shifted plan (then its safe law), flags the steps and the loop counts them
+    import dataclasses
+
+    from attopt.mpc.nmpc import register_backend
+    from attopt.mpc.nmpc.qp import make_engine
+    from attopt.mpc.nmpc.spec import QPBackend
+    from attopt.simulation.build import make_loop
+
+    class Failing:
+        def __init__(self, form, spec):
+            self.inner = make_engine(form, spec, QPBackend.DAQP)
+            self.calls = 0
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+        def prepare(self, *a, **k):
+            return self.inner.prepare(*a, **k)
+
+        def feedback(self, *a, **k):
+            r = self.inner.feedback(*a, **k)
+            self.calls += 1
+            if 20 <= self.calls < 24:
+                return dataclasses.replace(r, ok=False, detail="injected failure")
+            return r
+
+    register_backend("test_failing", Failing)
+    sc = _nmpc_scenario(duration_s=60, output__settle_s=40,
+                        controller__nmpc__solver__qp_backend="daqp")
+    from attopt.simulation import nmpc as nm
+    loop = make_loop(sc)
+    ctrl = loop.controllers[0]
+    ctrl.nmpc = nm.nmpc_controller(sc, sc.model.controller, None, backend="test_failing").nmpc
+    r = loop.run(sc.duration_s)
+    c = ctrl.counters()
+    assert c["failures"] == 4 and c["fallbacks"] == 4
+    assert c["statuses"]["qp_failed"] == 4
+    assert r.counters["fallbacks"]["nmpc"] == 4
+    # and the slew still completes
+    assert np.rad2deg(r.err_point_rad[-1]) < 0.02
