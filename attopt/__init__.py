@@ -32,7 +32,7 @@ codegen      C code generation of the symbolic models, allocator, QP solver and 
 plots        slew, estimation and all-sky plots, animations
 io           the one writer of output folders (atomic folders, JSON, named CSV columns, NPZ)
 errors       the exception tree (SpecError, DimensionError, NonFiniteError, SolverFailed, ...)
-cli          the ``attopt`` command (check, solve, estimate, simulate, campaign)
+cli          the ``attopt`` command (check, solve, estimate, simulate, campaign, codegen)
 
 Conventions (frames, scalar-last quaternion, signs, SI units) are in ``docs/conventions.md``
 and :mod:`attopt.dynamics`.

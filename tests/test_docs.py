@@ -14,6 +14,7 @@ from attopt.cli import build_parser, main
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 DOCS = [README, *sorted((ROOT / "docs").glob("*.md"))]
+RUNNABLE = [README, ROOT / "docs" / "conventions.md"]   # whose Python blocks are complete programs
 
 
 def _blocks(path, lang):
@@ -21,7 +22,7 @@ def _blocks(path, lang):
 
 
 def _python_blocks():
-    return [(p.name, i, code) for p in DOCS for i, code in enumerate(_blocks(p, "python"))]
+    return [(p.name, i, code) for p in RUNNABLE for i, code in enumerate(_blocks(p, "python"))]
 
 
 @pytest.mark.parametrize("name,i,code", _python_blocks(), ids=lambda v: str(v)[:20])
@@ -37,7 +38,7 @@ def _commands():
     out = []
     for p in DOCS:
         for block in _blocks(p, "bash"):
-            for line in block.splitlines():
+            for line in block.replace("\\\n", " ").splitlines():
                 line = line.split(" #")[0].strip()
                 for part in line.split("&&"):
                     part = part.strip()
@@ -61,7 +62,7 @@ def test_command_lines_parse(doc, argv):
     args = build_parser().parse_args(argv)
     assert args.command == argv[0]
     path = getattr(args, "file", None)
-    if path is not None:
+    if path is not None and not path.isupper():     # FILE, DIR: placeholders
         assert (ROOT / path).exists(), path
 
 
