@@ -320,3 +320,17 @@ def test_nmpc_failure_mid_run_falls_back_and_is_counted():
     assert r.counters["fallbacks"]["nmpc"] == 4
     # and the slew still completes
     assert np.rad2deg(r.err_point_rad[-1]) < 0.02
+
+
+def test_cmg_slew_converges_away_from_singular_gimbal_sets():
+    sc = load_any_scenario(PROBLEMS / "sim_cmg_slew.yaml")
+    r = simulate(sc)
+    s = summarise(r)
+    assert s["pointing_error"]["met_after_settle"] is True             # 0.01 deg after 115 s
+    assert s["cmg"]["min_singularity_measure"] > 0.3
+    assert np.abs(r.input_block("delta_dot")).max() <= np.deg2rad(30) + 1e-12
+    # CMG momentum exchange: total angular momentum conserved (no external torque)
+    from attopt.dynamics.quaternion import quat_rotate_to_inertial
+    H_N = quat_rotate_to_inertial(r.block("q_BN"), np.array(
+        [np.asarray(sc.plant.momentum(x)[0]).ravel() for x in r.x[::50]]))
+    assert np.abs(H_N - H_N[0]).max() < 1e-9

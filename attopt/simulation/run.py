@@ -121,6 +121,15 @@ def summarise(run: SimulationRun) -> dict:
         if A is not None:
             s["wheel_momentum"]["max_array_momentum_B_Nms"] = float(
                 np.linalg.norm(h @ A.T, axis=1).max())
+    if "delta" in pl.x_layout and sc is not None:
+        from attopt.actuators.cmg import CMGArraySpec
+        cmg = next((a.spec for a in sc.problem.actuators if isinstance(a.spec, CMGArraySpec)),
+                   None)
+        if cmg is not None:
+            m = np.array([cmg.singularity_measure(d) for d in run.block("delta")])
+            s["cmg"] = {"min_singularity_measure": float(m.min()),
+                        "time_of_min_s": float(run.t_s[int(np.argmin(m))]),
+                        "final_gimbal_angles_rad": run.block("delta")[-1].tolist()}
     ct = {}
     for name, v in run.controller_time_s.items():
         if len(v):
