@@ -331,6 +331,6 @@ def test_cmg_slew_converges_away_from_singular_gimbal_sets():
     assert np.abs(r.input_block("delta_dot")).max() <= np.deg2rad(30) + 1e-12
     # CMG momentum exchange: total angular momentum conserved (no external torque)
     from attopt.dynamics.quaternion import quat_rotate_to_inertial
-    H_N = quat_rotate_to_inertial(r.block("q_BN"), np.array(
+    H_N = quat_rotate_to_inertial(r.block("q_BN")[::50], np.array(
         [np.asarray(sc.plant.momentum(x)[0]).ravel() for x in r.x[::50]]))
     assert np.abs(H_N - H_N[0]).max() < 1e-9
