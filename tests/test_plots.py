@@ -106,3 +106,17 @@ def test_solution_save_round_trip(coned, tmp_path):
     np.testing.assert_allclose(csv[:, 0], coned.t, rtol=1e-11)
     np.testing.assert_allclose(csv[:, 5:8], coned.x["omega_B"], rtol=1e-10, atol=1e-14)
     assert s["objective_unit"] == "s" and s["final_time_s"] == coned.final_time_s
+
+
+def test_estimation_plots_create_their_folder(tmp_path):
+    import yaml
+
+    from attopt.plots.estimation import plot_estimation
+    from attopt.scenario import run_scenario, scenario_from_dict
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    d = yaml.safe_load((root / "problems" / "estimation_leo_slew.yaml").read_text())
+    d["duration_s"], d["output"]["settle_s"] = 20, 5
+    run = run_scenario(scenario_from_dict(d, "short.yaml"))
+    files = plot_estimation(run, tmp_path / "x" / "y")
+    assert {f.name for f in files} == {"error.png", "bias.png", "sensors.png"}
+    assert all(f.stat().st_size > 1000 for f in files)
