@@ -14,7 +14,7 @@ switch between two nodes, so its final time carries an O(h) error. Two refinemen
   input jump that falls inside an interval is located from the value the direct solution holds
   there (the duration-weighted mean of the transition intervals, projected on the step between
   the levels either side) and a node is inserted at that time; the other intervals of the
-  transition are halved. Every refined grid contains the previous one (nested grids).
+  transition are split in three. Every refined grid contains the previous one (nested grids).
 """
 from __future__ import annotations
 
@@ -186,7 +186,8 @@ def _runs(idx):
     return np.split(np.asarray(idx), cut)
 
 
-def plan_refinement(U, fractions, lower, upper, *, level_tol=1e-3, cut_limits=(0.05, 0.95)):
+def plan_refinement(U, fractions, lower, upper, *, level_tol=1e-3, cut_limits=(0.05, 0.95),
+                    parts=3):
     """Plan one nested refinement of a piecewise-constant input history.
 
     ``U`` (N, nu) inputs held on intervals of relative lengths ``fractions`` (N,), bounds
@@ -196,8 +197,10 @@ def plan_refinement(U, fractions, lower, upper, *, level_tol=1e-3, cut_limits=(0
     old level is ``f = (u_bar - u_after).(u_before - u_after) / |u_before - u_after|^2``. A jump
     is *resolved* when every interval of its run already holds one of the two levels (to
     ``level_tol`` of the step); otherwise the interval holding the estimated switch is cut there
-    (at ``cut_limits`` of its length at most) and the other intervals of the run are halved.
-    Runs touching the ends of the grid or without a clear step are halved. Returns a
+    (at ``cut_limits`` of its length at most) and the other intervals of the run are split into
+    ``parts`` equal pieces (3: a jump is localised to a third of its interval per round, so three
+    rounds reach 1/27 where four halvings reach 1/16, with fewer NLP solves).
+    Runs touching the ends of the grid or without a clear step are split likewise. Returns a
     :class:`RefinementPlan`, or ``None`` when there is no jump.
     """
     U = np.asarray(U, dtype=float)
@@ -208,12 +211,13 @@ def plan_refinement(U, fractions, lower, upper, *, level_tol=1e-3, cut_limits=(0
         return None
     if marked.size > N / 2:  # chattering: one uniform doubling
         return RefinementPlan(np.repeat(frac / 2, 2), int(marked.size), int(marked.size), True)
+    parts = int(parts)
     cuts = {}  # interval -> cut positions as fractions of that interval
     runs = _runs(marked)
     unresolved = 0
     for run in runs:
         a, b = int(run[0]), int(run[-1])
-        halve = {k: [0.5] for k in run}
+        halve = {k: list(np.arange(1, parts) / parts) for k in run}
         if a == 0 or b == N - 1:
             cuts.update(halve)
             unresolved += 1
@@ -245,8 +249,8 @@ def plan_refinement(U, fractions, lower, upper, *, level_tol=1e-3, cut_limits=(0
     new = []
     for k, fk in enumerate(frac):
         if k in cuts:
-            c = cuts[k][0]
-            new += [fk * c, fk * (1 - c)]
+            edges = np.concatenate([[0.0], cuts[k], [1.0]])
+            new += list(fk * np.diff(edges))
         else:
             new.append(fk)
     new = np.array(new)

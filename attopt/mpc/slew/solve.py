@@ -1,29 +1,41 @@
 """``solve(problem) -> Solution``: multi-start, refinement and verification of a slew.
 
-Stages (all timings in ``Solution.stats['stages']``):
+Stages (all timings, wall ``time_s`` and CPU ``cpu_s``, in ``Solution.stats['stages']``):
 
-1. **Multi-start** (free final time): the eigenaxis guess and ``multistart - 1`` structured
-   perturbations (:mod:`attopt.mpc.slew.guess`) are solved on a coarse grid (at most 40
-   intervals); the best converged one is kept.
-2. **Fine solve** on the requested ``intervals``, warm-started from the best coarse solution.
-3. **Between-node check**: the controls are re-integrated (the adaptive integrator
-   :func:`attopt.dynamics.integrators.simulate_zoh`, tight tolerances); if a cone or rate
-   constraint is violated between nodes, every cone is tightened by the violation (plus a little) and the
-   fine solve repeated, at most 3 times.
-4. **Refinement** (minimum time): switching-time optimisation when the solution is bang-bang
-   with no active path constraint (kept only if it verifies), else local mesh refinement:
-   the intervals next to input jumps are halved and the problem re-solved warm until t_f
-   changes by less than 1e-6 (relative), at most 4 rounds.
-5. **Verification** of what is returned (:mod:`attopt.mpc.slew.verify`).
+1. **Multi-start** (free final time): ``multistart - 1`` structured perturbations of the
+   eigenaxis guess and the eigenaxis guess itself (:mod:`attopt.mpc.slew.guess`) are solved on a
+   coarse grid (20 intervals), each to at most ``MULTISTART_MAX_ITER`` IPOPT iterations, and
+   once two have converged to at most 3 x their median (not less than ``MULTISTART_MIN_CAP``);
+   the best converged one is kept. ``stats['multistart_summary']`` says which optimum that is
+   relative to the candidates (best of k, how many reached it, distinct optima, spread).
+2. **Fine solve** on the requested ``intervals`` from the best coarse solution (cold: carried
+   multipliers were seen to steer IPOPT to another local optimum); a solve that ends only
+   "acceptable" is repeated warm to optimality.
+3. **Refinement** (minimum time): switching-time optimisation when the solution is bang-bang
+   with no active path constraint (kept only if it verifies), else local mesh refinement
+   (:func:`_local_mesh_refinement`): a node is inserted at each located input jump and the
+   other intervals around it are split in three, re-solved warm from the previous multipliers;
+   a round is accepted only at IPOPT's optimum and never with a higher t_f unless a
+   between-node violation of the previous solution explains it; until every jump lies on a
+   node, t_f changes by less than 1e-6 (relative), or 3 rounds.
+   Minimum energy (fixed time): the objective is Richardson-extrapolated from ``N`` and ``N/2``
+   intervals to the continuous optimum (:func:`_energy_extrapolation`).
+4. **Between-node check**: the controls are re-integrated
+   (:func:`attopt.dynamics.integrators.simulate_zoh`, tight tolerances); if a cone, rate or
+   state constraint is violated between nodes it is tightened by 1.5 x the violation (plus a
+   little) and the last grid re-solved warm, at most 3 times.
+5. **Verification** of what is returned (:mod:`attopt.mpc.slew.verify`);
+   ``stats['optimality']`` says whether it is optimal or only acceptable and
+   ``stats['discretisation']`` the estimated discretisation error of the objective.
 
 A failure raises :class:`~attopt.errors.SolverFailed` (optimiser) or
 :class:`~attopt.errors.VerificationFailed` (re-integration or constraints), unless
 ``allow_failure=True``, which returns the unsuccessful :class:`Solution` with a warning.
 The exception carries the evidence as ``err.solution`` (``None`` only when no candidate had
 finite values): the best candidate found, with ``stats['failed_stage']`` and the multi-start
-table; :meth:`Solution.save` writes it. Progress goes to the ``attopt.mpc.slew.solve`` logger
+table; :meth:`Solution.save` writes it. Progress goes to the ``attopt.mpc.slew`` logger
 (INFO: one line per optimiser run with its stage, multi-start k of n, refinement round, t_f and
-elapsed time).
+elapsed time, and a closing line with the outcome).
 """
 from __future__ import annotations
 
@@ -52,6 +64,7 @@ _OPTIMAL = "Solve_Succeeded"
 _OK = (_OPTIMAL, "Solved_To_Acceptable_Level")
 COARSE_INTERVALS = 20
 MULTISTART_MAX_ITER = 150
+MULTISTART_MIN_CAP = 60  # once two starts converged: cap = max(this, 3 x their median)
 _MARGIN_FLOOR = {"keep": 1e-4}  # rad, extra tightening of a violated cone beyond 1.5 x  # a guess that needs more than this is not worth finishing
 
 
@@ -183,16 +196,29 @@ def solve(problem, *, allow_failure: bool = False) -> Solution:
     # ---- 1. multi-start on a coarse grid --------------------------------------------------
     n_starts = opts.multistart if ctx.free_time else min(opts.multistart, 3)
     Nc = min(N, COARSE_INTERVALS) if n_starts > 1 else N
-    nlp_c = ctx.nlp(Nc, max_iter=min(opts.max_iterations, MULTISTART_MAX_ITER))
+    cap = min(opts.max_iterations, MULTISTART_MAX_ITER)
+    nlps_c = {cap: ctx.nlp(Nc, max_iter=cap)}
     table = []
     best = None
     failed = []  # unconverged but finite candidates: the evidence of a failed multi-start
-    for k, g in enumerate(perturbed_guesses(problem, ctx.plant, Nc, n_starts, T=ctx.T_ref)):
+    guesses = perturbed_guesses(problem, ctx.plant, Nc, n_starts, T=ctx.T_ref)
+    guesses = guesses[1:] + guesses[:1]  # the eigenaxis guess last (the one most often stuck)
+    used = []
+    for k, g in enumerate(guesses):
         T0 = g.T if ctx.free_time else obj.final_time_s
+        # a start needing far more iterations than the converged ones is not worth finishing
+        cap_k = cap if len(used) < 2 else int(min(cap, max(MULTISTART_MIN_CAP,
+                                                           3 * np.median(used))))
+        if cap_k not in nlps_c:
+            nlps_c[cap_k] = ctx.nlp(Nc, max_iter=cap_k)
+        nlp_c = nlps_c[cap_k]
         ok, status, T, X, U, f = ctx.run(nlp_c, T0, g.X, g.U,
                                          f"start {k + 1} of {n_starts} ({g.label}) N={Nc}")
+        if ok:
+            used.append(ctx.stages[-1]["iterations"])
         table.append({"guess": g.label, "status": status, "objective": f,
-                      "final_time_s": T})
+                      "final_time_s": T, "iterations": ctx.stages[-1]["iterations"],
+                      "max_iterations": cap_k})
         if ok and (best is None or f < best[3] - 1e-9):
             best = (T, X, U, f, ctx.lam)
         elif not ok and np.all(np.isfinite(X)) and np.all(np.isfinite(U)) and np.isfinite(T):
@@ -272,19 +298,27 @@ def solve(problem, *, allow_failure: bool = False) -> Solution:
 
 
 def _active_path_constraints(ctx, T, X, U):
-    """Names of cone and rate constraints within 0.1 % of their bound somewhere on the grid."""
+    """Names of cone, rate and actuator-state constraints within 0.1 % of their bound at some
+    node of the grid (the optimiser's node states: no re-integration needed for this test)."""
     problem = ctx.problem
-    ver = ctx.verify(np.linspace(0, T, len(U) + 1), X, U, samples=4)
-    scales = {f"{c.kind.value}:{c.name}": c.half_angle_rad for c in problem.cones}
+    iq, iw, ia = state_indices(ctx.plant.x_layout)
+    q = X[:, iq] / np.linalg.norm(X[:, iq], axis=1, keepdims=True)
+    w = X[:, iw]
+    active = [f"{c.kind.value}:{c.name}" for c in problem.cones
+              if np.min(c.margin_rad(q)) < 1e-3 * c.half_angle_rad]
     rl = problem.rate_limit
-    if rl is not None and rl.max_rad_s is not None:
-        scales["rate_limit"] = float(np.min(rl.max_rad_s))
-    if rl is not None and rl.max_norm_rad_s is not None:
-        scales["rate_norm_limit"] = rl.max_norm_rad_s
-    ub = np.abs(ctx.plant.x_layout.upper[state_indices(ctx.plant.x_layout)[2]])
-    if ub.size and np.any(np.isfinite(ub)):
-        scales["actuator_state_bounds"] = float(np.min(ub[np.isfinite(ub)]))
-    return [k for k, sc in scales.items() if ver.margins.get(k, np.inf) < 1e-3 * sc]
+    if rl is not None and rl.max_rad_s is not None and \
+            np.min(rl.max_rad_s - np.abs(w)) < 1e-3 * float(np.min(rl.max_rad_s)):
+        active.append("rate_limit")
+    if rl is not None and rl.max_norm_rad_s is not None and \
+            rl.max_norm_rad_s - np.max(np.linalg.norm(w, axis=1)) < 1e-3 * rl.max_norm_rad_s:
+        active.append("rate_norm_limit")
+    lo, up = ctx.plant.x_layout.lower[ia], ctx.plant.x_layout.upper[ia]
+    span = np.where(np.isfinite(up - lo), up - lo, np.inf)
+    if ia.size and np.any(np.isfinite(span)) and np.min(
+            np.minimum(X[:, ia] - lo, up - X[:, ia]) / span) < 1e-3:
+        active.append("actuator_state_bounds")
+    return active
 
 
 def _refine(ctx, nlp, T, X, U, f):
@@ -337,7 +371,7 @@ WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-6,
                 "ipopt.warm_start_slack_bound_push": 1e-9,
                 "ipopt.warm_start_slack_bound_frac": 1e-9,
                 "ipopt.warm_start_mult_bound_push": 1e-9}
-LOCAL_REFINEMENT_ROUNDS = 4
+LOCAL_REFINEMENT_ROUNDS = 3
 LOCAL_REFINEMENT_RTOL = 1e-6
 ACCEPT_RTOL = 1e-8  # a refined round may not end above the previous t_f by more than this
 WARM_SEQUENCE = (True, False)
