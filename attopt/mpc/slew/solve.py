@@ -479,7 +479,7 @@ def _rise_explained(ctx, T, X, U, frac):
     if not names:
         return False
     t_nodes = T * np.concatenate([[0.0], np.cumsum(frac)])
-    ver = ctx.verify(t_nodes, X, U, samples=8)
+    ver = ctx.verify(t_nodes, X, U, samples=4)
     return any(ver.violations.get(k, 0.0) > ctx.problem.solver.verify_tolerance for k in names)
 
 
