@@ -159,3 +159,32 @@ def test_h_w_bound_binds_and_holds():
         hmax = max(hmax, np.max(np.abs(x[7:])))
     assert hmax > 0.24  # the bound was reached (it binds), and held up to RK4 mismatch
     assert hmax <= 0.25 + 1e-3
+
+
+def test_screened_rows_are_added_back_when_violated(monkeypatch):
+    """With every two-sided row screened out of the DAQP set-up, the binding wheel-momentum
+    rows are found violated after the solve and added back: same QP solution as qpsolvers'."""
+    import dataclasses
+    import attopt.mpc.nmpc.qp as qp
+    from attopt.actuators.wheels import WheelArraySpec, wheel_part
+    from attopt.dynamics.plant import assemble_plant
+    from attopt.dynamics.rigid_body import RigidBodySpec
+    wheels = WheelArraySpec(axes_B=B2_AXES, spin_inertia_kgm2=0.01, max_torque_Nm=0.1,
+                            max_momentum_Nms=0.25)
+    plant = assemble_plant(RigidBodySpec(B2_INERTIA), [wheel_part(wheels)])
+    spec = dataclasses.replace(b2_spec(), horizon_intervals=10)
+    ctl = NMPC(plant, spec, AttitudeReference(b2_target()))
+    x = np.r_[0, 0, 0, 1.0, np.zeros(7)]
+    ctl._init_guess(0.0, x)
+    X, U, P = ctl._Xbar, ctl._Ubar, ctl._params(0.0)
+    monkeypatch.setattr(qp, "SCREEN", -1.0)
+    eng = make_engine(ctl.formulation, spec, QPBackend.DAQP)
+    data = eng.prepare(X, U, P)
+    assert eng._model[1].size == 0  # nothing set up but the boxes
+    got = eng.feedback(data, np.zeros(11))
+    ref_eng = make_engine(ctl.formulation, spec, QPBackend.QPSOLVERS)
+    ref = ref_eng.feedback(ref_eng.prepare(X, U, P), np.zeros(11))
+    assert got.ok and ref.ok
+    assert eng._model[1].size > 0  # rows were added back
+    np.testing.assert_allclose(got.dU, ref.dU, atol=1e-7)
+    assert np.max(np.abs(got.dX[:, 7:])) > 0.249  # the momentum bound binds

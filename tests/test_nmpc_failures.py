@@ -88,19 +88,24 @@ def test_iteration_cap_falls_back(solver):
     assert _in_box(r.u) and ctl.n_fallbacks == 1
 
 
-def test_qp_iteration_cap_after_a_good_step_uses_shifted_plan():
+def test_qp_iteration_cap_falls_back_to_safe_law_without_plan():
     ctl = NMPC(b2_plant(), _small(qp_max_iterations=1), AttitudeReference(b2_target()))
     r0 = ctl.step(0.0, X0)  # saturated start: needs many active-set iterations
     assert r0.status is StepStatus.QP_FAILED and r0.fallback is Fallback.SAFE_LAW
-    ok = NMPC(b2_plant(), _small(), AttitudeReference(b2_target()))
-    good = ok.step(0.0, X0)
-    # reuse the good plan, then cripple the QP: the next step is the shifted plan
-    ok._engine.iter_limit = 1
-    x1 = good.x_pred[1]
-    r1 = ok.step(0.5, x1)
+
+
+def test_infeasible_after_a_good_step_uses_shifted_plan():
+    """A rate kick beyond a hard rate limit makes the next QP infeasible: the input is the
+    previous plan's next one, and the predicted trajectory the plan shifted by one node."""
+    ctl = NMPC(b2_plant(), _small(max_rate_rad_s=0.05), AttitudeReference(b2_target()))
+    good = ctl.step(0.0, X0)
+    assert good.ok
+    x1 = good.x_pred[1].copy()
+    x1[4:7] += [0.2, 0.0, 0.0]
+    r1 = ctl.step(0.5, x1)
     assert r1.fallback is Fallback.SHIFTED_PLAN and r1.status is StepStatus.QP_FAILED
     np.testing.assert_allclose(r1.u, good.u_pred[1])
-    np.testing.assert_allclose(r1.x_pred[0], good.x_pred[1])
+    np.testing.assert_allclose(r1.x_pred[:-1], good.x_pred[1:])
 
 
 def test_bad_state_input_is_a_named_error():

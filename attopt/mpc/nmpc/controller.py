@@ -75,6 +75,7 @@ class NMPC:
             self._nlp = OCPNLP(form, spec)
             self.functions["prepare"] = prepare_function(form)
         self.functions["condensed_qp"] = condensed_qp_function(form, self.functions["prepare"])
+        self._iq = plant.x_layout["q_BN"]
         self.set_reference(reference)
         self.reset()
 
@@ -223,6 +224,8 @@ class NMPC:
     # ------------------------------------------------------------------ helpers
     def _accept(self, t_s, X, U, S, status, detail, it, kkt, tp, tf):
         u = np.clip(U[0], self.formulation.u_lo, self.formulation.u_up)
+        for a in (u, X, U):  # fresh arrays, now owned by the result and the plan
+            a.setflags(write=False)
         self._plan = (t_s, X, U, S)
         self._consecutive = 0
         self._set_shifted(X, U, S, t_s)
@@ -297,7 +300,7 @@ class NMPC:
 
     def _align(self, x):
         """Quaternion sign of ``x`` matched to the linearisation's node 0."""
-        iq = self.plant.x_layout["q_BN"]
+        iq = self._iq
         if self._Xbar is not None and x[iq] @ self._Xbar[0, iq] < 0:
             x = x.copy()
             x[iq] = -x[iq]
@@ -316,8 +319,8 @@ class NMPC:
         if not np.all(np.isfinite(x)):
             bad = [n for n, v in self.plant.x_layout.split(x).items() if not np.all(np.isfinite(v))]
             raise NonFiniteError(f"state x has non-finite components in {', '.join(bad)}")
-        iq = self.plant.x_layout["q_BN"]
-        n = np.linalg.norm(x[iq])
+        iq = self._iq
+        n = float(np.sqrt(x[iq] @ x[iq]))
         if abs(n - 1) > self.spec.quaternion_tolerance:
             raise SpecError(f"x[q_BN] has norm {n:.6g}, more than "
                             f"{self.spec.quaternion_tolerance:g} from 1", field="x.q_BN")

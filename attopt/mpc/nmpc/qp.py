@@ -4,7 +4,11 @@ An engine has ``prepare(Xbar, Ubar, P) -> data`` (no measured state needed) and
 ``feedback(data, dx0) -> QPStep`` (the QP once ``dx0 = x0 - xbar_0`` is known).
 
 * :class:`DenseEngine` -- the condensed QP (:class:`~attopt.mpc.nmpc.rti.Condenser`) solved by
-  DAQP's direct API (``daqp.solve``) or through ``qpsolvers.solve_problem(..., 'daqp')``.
+  DAQP (``daqp.Model``: the QP is set up -- Hessian factorised -- in the preparation, the
+  feedback only updates the gradient and bounds and solves, warm-started from the working set
+  of the previous step shifted by one stage; two-sided rows far from both bounds are screened
+  out of the set-up and checked after the solve, re-solving with them when violated, so the
+  result is the full QP's) or through ``qpsolvers.solve_problem(..., 'daqp')``.
 * :class:`SparseEngine` -- the uncondensed multiple-shooting QP in HPIPM's OCP ordering
   (variables ``[dx_0, du_0, s_1, dx_1, du_1, s_2, ..., dx_N]``, constraints ``[gap_0,
   lincon_0, gap_1, ...]``, the soft rows of node k+1 written in stage k through the linearised
@@ -26,6 +30,11 @@ from attopt.mpc.nmpc.spec import QPBackend
 
 __all__ = ["QPStep", "DenseEngine", "SparseEngine", "make_engine", "register_backend",
            "BACKENDS"]
+
+SCREEN = 0.25
+"""Two-sided QP rows farther than this fraction of their range from both bounds at the
+linearisation point are left out of the DAQP set-up and checked after the solve (re-solved with
+them when violated): the solution is that of the full QP."""
 
 BACKENDS: dict = {}
 """name -> factory ``(formulation, spec) -> engine`` for engines beyond :class:`QPBackend`."""
@@ -71,6 +80,7 @@ class DenseEngine:
         m = int(c.keep.sum())
         self._cold = np.zeros(c.n_v + m, dtype=np.int32)
         self._sense = None  # warm start: DAQP working set (1 upper active, 3 lower active)
+        self._model = None
         N, nu, ns = form.N, form.n_u, form.n_s
         keep = c.keep
         nh, ncn = N * form.n_h, N * form.n_c
@@ -102,23 +112,70 @@ class DenseEngine:
         if not (np.all(np.isfinite(data.H)) and np.all(np.isfinite(data.G))
                 and np.all(np.isfinite(data.L)) and np.all(np.isfinite(data.g0))):
             raise NonFiniteError("the model produced non-finite values in the preparation")
+        if self.backend is QPBackend.DAQP:
+            self._load(data, self._screen(data))
         return data
+
+    # -- DAQP: factorisation in the preparation, only g and the bounds in the feedback --------
+    def _screen(self, data):
+        """Rows of the QP set up in the preparation: soft and one-sided rows always; two-sided
+        rows only when, at the linearisation point, they are within SCREEN of their range from
+        a bound (the others are checked after the solve, see :meth:`feedback`)."""
+        c = self.condenser
+        lo, up = c.lo, c.up
+        width = up - lo
+        near = np.minimum(data.ub0, -data.lb0) < SCREEN * width
+        return np.flatnonzero(near | ~np.isfinite(width))
+
+    def _load(self, data, rows):
+        import daqp
+        n_v = self.condenser.n_v
+        full = self._cold if self._sense is None else self._sense
+        sense = np.concatenate([full[:n_v], full[n_v + rows]]).astype(np.int32)
+        L = np.ascontiguousarray(data.L[rows])
+        bu = np.concatenate([data.ubv, data.ub0[rows]])
+        bl = np.concatenate([data.lbv, data.lb0[rows]])
+        m = daqp.Model()
+        flag = m.setup(data.H, data.g0, L, bu, bl, sense)[0]
+        st = m.settings
+        st["primal_tol"], st["iter_limit"] = 1e-10, self.iter_limit
+        m.settings = st
+        self._model = (id(data), rows, m, sense, flag)
 
     def _solve(self, data, g, lbA, ubA):
         if self.backend is QPBackend.DAQP:
-            bu = np.concatenate([data.ubv, ubA])
-            bl = np.concatenate([data.lbv, lbA])
-            sense = self._cold if self._sense is None else self._sense
-            v, _, flag, info = self._daqp(data.H, g, data.L, bu, bl, sense.copy(),
-                                          iter_limit=self.iter_limit, primal_tol=1e-10)
-            it = int(info.get("iterations", 0))
-            if flag < 1 and self._sense is not None:  # retry from a cold start
-                v, _, flag, info = self._daqp(data.H, g, data.L, bu, bl, self._cold.copy(),
-                                              iter_limit=self.iter_limit, primal_tol=1e-10)
-                it += int(info.get("iterations", 0))
+            if self._model is None or self._model[0] != id(data):
+                self._load(data, self._screen(data))
+            it = 0
+            for attempt in range(3):
+                _, rows, m, sense, flag = self._model
+                if flag < 0:
+                    v, flag, info = np.zeros(self.condenser.n_v), flag, {}
+                else:
+                    m.update(f=g, bupper=np.concatenate([data.ubv, ubA[rows]]),
+                             blower=np.concatenate([data.lbv, lbA[rows]]), sense=sense)
+                    v, _, flag, info = m.solve()
+                    it += int(info.get("iterations", 0))
+                if flag >= 1:  # screened-out rows must hold, else add them and solve again
+                    Lv = data.L @ v
+                    bad = np.flatnonzero((Lv > ubA + 1e-9) | (Lv < lbA - 1e-9))
+                    if bad.size == 0:
+                        break
+                    self._load(data, np.union1d(rows, bad) if attempt == 0
+                               else np.arange(data.L.shape[0]))
+                elif self._sense is not None:  # retry from a cold start
+                    self._sense = None
+                    self._load(data, rows)
+                else:
+                    break
             if flag >= 1:
                 lam = info["lam"]
-                self._sense = np.where(lam > 0, 1, np.where(lam < 0, 3, 0)).astype(np.int32)
+                n_v = self.condenser.n_v
+                full = np.zeros(n_v + data.L.shape[0], dtype=np.int32)
+                act = np.where(lam > 0, 1, np.where(lam < 0, 3, 0)).astype(np.int32)
+                full[:n_v] = act[:n_v]
+                full[n_v + rows] = act[n_v:]
+                self._sense = full
             else:
                 self._sense = None
             return v, flag >= 1, f"daqp exitflag {flag}", it

@@ -73,9 +73,11 @@ class NMPCStep:
 
     def __post_init__(self):
         for name in ("u", "x_pred", "u_pred"):
-            a = np.array(getattr(self, name), dtype=float)
-            a.setflags(write=False)
-            object.__setattr__(self, name, a)
+            a = getattr(self, name)
+            if not (isinstance(a, np.ndarray) and a.dtype == float and not a.flags.writeable):
+                a = np.array(a, dtype=float)  # own read-only copy
+                a.setflags(write=False)
+                object.__setattr__(self, name, a)
 
     @property
     def ok(self) -> bool:
