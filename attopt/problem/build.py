@@ -17,7 +17,7 @@ from attopt.actuators.magnetorquers import MagnetorquerArraySpec, magnetorquer_p
 from attopt.actuators.thrusters import ThrusterArraySpec, thruster_part
 from attopt.actuators.wheels import WheelArraySpec, wheel_part
 from attopt.dynamics.plant import assemble_plant
-from attopt.dynamics.torques import constant_disturbance, gravity_gradient
+from attopt.dynamics.torques import constant_disturbance, gravity_gradient, rotor_spin_inertia_B
 from attopt.errors import DimensionError, SpecError
 
 
@@ -71,7 +71,9 @@ def build_plant(problem):
     ext = []
     env = problem.environment
     if env.gravity_gradient:
-        ext.append(gravity_gradient(problem.body, env.orbit))
+        # the whole mass distribution: J excludes the rotors' spin inertia (issue 11 item 10)
+        ext.append(gravity_gradient(problem.body, env.orbit, rotor_spin_inertia_B(
+            [a.spec for a in problem.actuators])))
     if env.disturbance_Nm is not None:
         ext.append(constant_disturbance(env.disturbance_Nm, env.disturbance_frame))
     plant = assemble_plant(problem.body, parts, ext)
