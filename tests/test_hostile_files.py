@@ -29,47 +29,79 @@ from hypothesis import strategies as st
 from attopt.errors import AttoptError, NonFiniteError, SolverFailed, SpecError, VerificationFailed
 from attopt.problem.loader import _lookup, _parts, problem_from_dict
 from attopt.problem.yaml_io import MAX_DEPTH, parse_yaml, read_yaml
-from attopt.scenario.loader import scenario_from_dict
+from attopt.scenario.loader import any_scenario_from_dict, scenario_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 FILES = sorted((ROOT / "problems").glob("**/*.yaml"))
 MAX_MESSAGE = 300
 
 
+def _campaign(data, source):
+    from attopt.campaign.spec import campaign_from_dict
+    return campaign_from_dict(data, source, base_dir=ROOT / "problems")
+
+
+def _nmpc(data, source):
+    from attopt.mpc.nmpc.schema import spec_from_dict
+    return spec_from_dict(data, source)
+
+
+# dict loaders of the kinds attopt check knows (attopt.cli.check.FILE_KINDS)
+LOADERS = {"problem": problem_from_dict, "scenario": any_scenario_from_dict,
+           "campaign": _campaign, "nmpc": _nmpc}
+
+
 def _kind(doc):
-    if isinstance(doc, dict) and "objective" in doc and "actuators" in doc:
-        return "problem"
-    if isinstance(doc, dict) and "sensors" in doc and "attitude" in doc and "estimator" in doc:
-        return "scenario"
-    if isinstance(doc, dict) and "sensors" in doc and "duration_s" in doc:
-        return "scenario"
-    return None
+    from attopt.cli.check import detect_kind
+    try:
+        return detect_kind(doc, "<doc>").name
+    except SpecError:
+        return None
 
 
 def _yaml_keys():
-    """Every key of every file model (the names a user can write)."""
-    from attopt.problem import schema as PS
-    from attopt.scenario import schema as SS
-    from attopt.schema_base import StrictModel
-    keys = set()
-    for mod in (PS, SS):
-        for obj in vars(mod).values():
-            if isinstance(obj, type) and issubclass(obj, StrictModel):
-                keys |= set(obj.model_fields)
+    """Every key of every attopt file model (the names a user can write)."""
+    from pydantic import BaseModel
+    import attopt.campaign.spec  # noqa: F401 - load the file models
+    import attopt.mpc.nmpc.schema  # noqa: F401
+    import attopt.problem.schema  # noqa: F401
+    import attopt.scenario.schema  # noqa: F401
+    keys, todo = set(), [BaseModel]
+    while todo:
+        cls = todo.pop()
+        todo.extend(cls.__subclasses__())
+        if cls.__module__.startswith("attopt."):
+            keys |= set(cls.model_fields)
     return keys
 
 
 YAML_KEYS = _yaml_keys()
-LOADERS = {"problem": problem_from_dict, "scenario": scenario_from_dict}
 DOCS = [(f, yaml.safe_load(f.read_text())) for f in FILES]
-KNOWN = [(f, d) for f, d in DOCS if _kind(d) is not None]
+KNOWN = [(f, d) for f, d in DOCS if _kind(d) in LOADERS]
+MINE = ("problem", "scenario")   # kinds that meet the contract (campaign, nmpc: reported)
+_OTHERS = {"campaign": "campaign loader: own copy of the message formatter, values echoed in "
+                       "full (reported)",
+           "nmpc": "NMPC schema's _Strict derives from BaseModel, not StrictModel: 1e308 "
+                   "accepted (reported)"}
+
+
+def _params():
+    """KNOWN as pytest params; campaign and NMPC files (other owners' loaders) are run too but
+    marked xfail(strict=False) while they do not yet meet the contract."""
+    out = []
+    for f, d in KNOWN:
+        marks = () if _kind(d) in MINE else (pytest.mark.xfail(
+            reason=_OTHERS.get(_kind(d), "another owner's loader"), strict=False),)
+        out.append(pytest.param(f, d, id=f.name, marks=marks))
+    return out
 
 
 def test_every_shipped_file_is_covered():
-    # a new file kind (e.g. closed-loop scenarios) must be given a loader here
+    # a new file kind registered with attopt check must be given a dict loader here
+    from attopt.cli.check import FILE_KINDS
     assert KNOWN, "no shipped file found"
-    unknown = [f.name for f, d in DOCS if _kind(d) is None]
-    assert len(unknown) <= len(DOCS) // 2, f"files of an unknown kind: {unknown}"
+    assert {k.name for k in FILE_KINDS} <= set(LOADERS), "a file kind without a loader here"
+    assert [f.name for f, d in DOCS if _kind(d) not in LOADERS] == []
 
 
 def _paths(doc, prefix=()):
@@ -112,15 +144,24 @@ _MISSING = object()
 
 
 def _get(doc, parts):
-    for p in parts:
+    """The value at a field path, or _MISSING; a mapping key may itself contain dots
+    (campaign dispersions: ``spacecraft.inertia_kg_m2``)."""
+    parts = list(parts)
+    while parts:
+        p = parts.pop(0)
         if isinstance(p, int):
             if not (isinstance(doc, list) and -len(doc) <= p < len(doc)):
                 return _MISSING
             doc = doc[p]
-        else:
-            if not (isinstance(doc, dict) and p in doc):
-                return _MISSING
-            doc = doc[p]
+            continue
+        if not isinstance(doc, dict):
+            return _MISSING
+        key = p
+        while key not in doc and parts and isinstance(parts[0], str):
+            key = f"{key}.{parts.pop(0)}"
+        if key not in doc:
+            return _MISSING
+        doc = doc[key]
     return doc
 
 
@@ -154,7 +195,7 @@ _SETTINGS = settings(max_examples=40, deadline=None, derandomize=True,
                                             HealthCheck.function_scoped_fixture])
 
 
-@pytest.mark.parametrize("path,doc", KNOWN, ids=[f.name for f, _ in KNOWN])
+@pytest.mark.parametrize("path,doc", _params())
 @_SETTINGS
 @given(data=st.data())
 def test_value_mutations_keep_the_contract(path, doc, data):
@@ -167,7 +208,7 @@ def test_value_mutations_keep_the_contract(path, doc, data):
     _load(kind, mutated, str(path))
 
 
-@pytest.mark.parametrize("path,doc", KNOWN, ids=[f.name for f, _ in KNOWN])
+@pytest.mark.parametrize("path,doc", _params())
 @_SETTINGS
 @given(data=st.data())
 def test_structural_mutations_keep_the_contract(path, doc, data):
@@ -191,7 +232,7 @@ def test_structural_mutations_keep_the_contract(path, doc, data):
 
 def test_every_numeric_leaf_refuses_nan_inf_and_huge():
     """One rule for every number: NaN, Inf and 1e308 anywhere are refused, blamed on the key."""
-    for path, doc in KNOWN:
+    for path, doc in [(f, d) for f, d in KNOWN if _kind(d) in MINE]:
         kind = _kind(doc)
         for where in _paths(doc):
             v = _lookup(doc, list(where))
@@ -216,7 +257,7 @@ def _bomb(levels=9):
     return "\n".join(lines) + "\n"
 
 
-@pytest.mark.parametrize("text,needle", [
+_HOSTILE_TEXTS = [
     (_bomb(), "alias"),
     ("x: " + "[" * 100_000 + "]" * 100_000, "nesting"),
     ("x: " + "{a: " * 100_000 + "1" + "}" * 100_000, "nesting"),
@@ -224,7 +265,12 @@ def _bomb(levels=9):
     ("x: " + "9" * 10_000, "digits"),
     ("x: !!python/object/apply:os.system ['true']", "invalid YAML"),
     ("a: 1\na: 2\n", "duplicate"),
-])
+]
+
+
+@pytest.mark.parametrize("text,needle", _HOSTILE_TEXTS,
+                         ids=["bomb", "deep-list", "deep-map", "deep-block", "long-int",
+                              "python-tag", "duplicate"])
 def test_reader_refuses_resource_exhaustion(text, needle):
     with pytest.raises(SpecError) as ei:
         parse_yaml(text, "hostile.yaml")
@@ -398,8 +444,8 @@ def _cli(args, cwd):
     "name: x\nspacecraft: {inertia_kg_m2: " + "[" * 50_000 + "]" * 50_000 + "}\n",
     B1A.read_text().replace("[[1, 0, 0], [0, 1, 0], [0, 0, 1]]", "[1.0e+308, 1, 1]"),
     B1A.read_text().replace("angle_deg: 180", "angle_deg: .nan"),
-])
-@pytest.mark.parametrize("command", ["check", "solve"])
+], ids=["bomb", "deep", "huge-inertia", "nan-angle"])
+@pytest.mark.parametrize("command", ["check", pytest.param("solve", marks=pytest.mark.slow)])
 def test_cli_exit_2_short_message_nothing_written(tmp_path, text, command):
     f = tmp_path / "in.yaml"
     f.write_text(text)
@@ -413,6 +459,7 @@ def test_cli_exit_2_short_message_nothing_written(tmp_path, text, command):
     assert sorted(p.name for p in tmp_path.iterdir()) == before
 
 
+@pytest.mark.slow
 def test_cli_estimate_refuses_hostile_scenario(tmp_path):
     doc = yaml.safe_load(EST[0].read_text())
     doc["duration_s"] = math.inf
@@ -427,3 +474,24 @@ def test_cli_estimate_refuses_hostile_scenario(tmp_path):
 
 def test_attopt_error_family():
     assert issubclass(SpecError, AttoptError)
+
+
+@pytest.mark.slow
+def test_every_leaf_error_names_a_key_the_user_wrote():
+    """The spec-field -> YAML-key mapping, over every field: each numeric leaf (and each list
+    element) of every shipped file set to a domain-violating value; any refusal must name a
+    key of the document or a schema key under an existing mapping, never an internal name
+    (``i_rad``, ``half_angle``, ``max_rate.max_rate``)."""
+    refused = 0
+    for path, doc in [(f, d) for f, d in KNOWN if _kind(d) in MINE]:
+        kind = _kind(doc)
+        for where in _paths(doc):
+            v = _lookup(doc, list(where))
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                continue
+            for bad in (-1.0, 400.0):
+                mutated = copy.deepcopy(doc)
+                _set(mutated, where, bad)
+                out = _load(kind, mutated, str(path))   # asserts the naming contract
+                refused += isinstance(out, SpecError)
+    assert refused > 50   # the sweep is not vacuous
