@@ -11,7 +11,8 @@ single-axis minimum-time slew solved by IPOPT per run instead.
   flies them (``attopt.campaign.runners.evaluate``): the cost of the runs themselves;
 * ``execute(workers=1)``: the same runs through the campaign machinery (drawing, validation,
   one atomic JSON + NPZ per run, the table and statistics at the end), in-process;
-  overhead per run = (campaign - direct) / runs;
+  overhead per run = (campaign - direct) / runs, and, measured inside the same execution,
+  (elapsed - sum of the runs' own wall times) / runs;
 * ``execute(workers=2)``: two local worker processes (forkserver, attopt preloaded);
 * ``execute(scheduler=LocalCluster(2 processes, 1 thread each))``: dask.distributed; the
   cluster start-up is timed apart.
@@ -90,15 +91,21 @@ def main():
 
     k = [0]
 
-    def campaign(**kw):
+    busy = {}
+
+    def campaign(name, **kw):
         k[0] += 1
-        return timed(lambda: execute(camp, tmp / f"out{k[0]}", progress=False, **kw))
+        t = time.perf_counter()
+        r = execute(camp, tmp / f"out{k[0]}", progress=False, **kw)
+        el = time.perf_counter() - t
+        busy.setdefault(name, []).append(float(r.table().wall_s.sum()))
+        return el
 
     res = {"direct loop": [], "1 worker": [], "2 workers": []}
     for _ in range(a.repeats):
         res["direct loop"].append(direct())
-        res["1 worker"].append(campaign(workers=1))
-        res["2 workers"].append(campaign(workers=2))
+        res["1 worker"].append(campaign("1 worker", workers=1))
+        res["2 workers"].append(campaign("2 workers", workers=2))
     if not a.no_dask:
         try:
             from distributed import LocalCluster
@@ -109,18 +116,28 @@ def main():
             with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                               dashboard_address=None) as cluster:
                 start = time.perf_counter() - t0
-                res["dask LocalCluster 2"] = [campaign(scheduler=cluster.scheduler_address)
-                                              for _ in range(a.repeats)]
+                res["dask LocalCluster 2"] = [
+                    campaign("dask LocalCluster 2", scheduler=cluster.scheduler_address)
+                    for _ in range(a.repeats)]
             print(f"LocalCluster start-up: {start:.2f} s (not in the figures below)")
     med = {k_: statistics.median(v) for k_, v in res.items()}
-    print(f"{'':22s} {'median s':>9s} {'runs/min':>9s} {'s/run':>8s}   (all repeats, s)")
+    print(f"{'':22s} {'median s':>9s} {'runs/min':>9s} {'s/run':>8s} {'busy':>5s}   "
+          "(all repeats, s)")
     for name, t in med.items():
-        print(f"{name:22s} {t:9.2f} {60 * n / t:9.1f} {t / n:8.3f}   "
+        occ = statistics.median(b / e for b, e in zip(busy[name], res[name])) \
+            if name in busy else 1.0
+        print(f"{name:22s} {t:9.2f} {60 * n / t:9.1f} {t / n:8.3f} {occ:5.2f}   "
               + " ".join(f"{x:.2f}" for x in res[name]))
+    print("busy = sum of the runs' own wall times / elapsed: runs in flight on average "
+          "(2.00 = both workers always busy; the machinery adds no serial wait)")
     over = (med["1 worker"] - med["direct loop"]) / n
     per_run = med["direct loop"] / n
-    print(f"campaign overhead per run: {1e3 * over:.1f} ms = {100 * over / per_run:.1f} % of a "
-          f"run ({1e3 * per_run:.0f} ms)   [target <= 5 %]")
+    print(f"campaign overhead per run vs the direct loop: {1e3 * over:.1f} ms = "
+          f"{100 * over / per_run:.1f} % of a run ({1e3 * per_run:.0f} ms)   [target <= 5 %]")
+    inner = statistics.median((e - b) / n for b, e in zip(busy["1 worker"], res["1 worker"]))
+    print(f"campaign time outside the runs (1 worker: elapsed - sum of run times, per run): "
+          f"{1e3 * inner:.1f} ms = {100 * inner / per_run:.1f} % of a run (measured in the same "
+          "execution, immune to load drift)")
     print(f"speed-up 2 workers / 1 worker: {med['1 worker'] / med['2 workers']:.2f}x   "
           "[target >= 1.8x, needs 2 free cores]")
     if "dask LocalCluster 2" in med:

@@ -180,6 +180,11 @@ def test_statistics_match_the_closed_form_distribution(tmp_path):
     assert st["max"] <= c * math.sqrt(b) and st["min"] >= c * math.sqrt(a)
     worst = st["worst"][0]
     assert worst["value"] == st["max"]
+    # t is monotone in J_z: rank correlation exactly 1; Jzz (equal to moment[2]) listed once,
+    # the constant moments not at all
+    sens = res.summary()["sensitivity_spearman"]["eigenaxis_time_s"]
+    assert [r["parameter"] for r in sens] == ["spacecraft.inertia_kg_m2.moment[2]"]
+    assert sens[0]["spearman_rho"] == pytest.approx(1.0, abs=1e-12)
 
 
 def test_open_loop_inertia_error_matches_closed_form(tmp_path):

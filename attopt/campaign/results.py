@@ -190,11 +190,24 @@ class CampaignResult:
         return out
 
     def sensitivity(self, top: int = 3) -> dict:
-        """Per figure, the drawn parameters of largest |Spearman rank correlation|."""
+        """Per figure, the drawn parameters of largest |Spearman rank correlation|. A parameter
+        column equal to an earlier one (``Jzz`` and ``moment[2]`` of a diagonal inertia) is
+        listed once; a figure that varies by less than 1e-9 of its magnitude across the runs
+        (numerical noise, e.g. a verified end-condition error) gets no ranking."""
         df = self.table()
         out = {}
-        params = [f"draw.{p}" for p in self.param_names]
+        params, seen = [], []
+        for p in (f"draw.{p}" for p in self.param_names):
+            v = df[p].to_numpy(float)
+            if not any(np.array_equal(v, w, equal_nan=True) for w in seen):
+                params.append(p)
+                seen.append(v)
         for f in self.figure_names:
+            y = df[f].to_numpy(float)
+            y = y[np.isfinite(y)]
+            if y.size < 3 or np.ptp(y) <= 1e-9 * max(np.max(np.abs(y)), 1e-300):
+                out[f] = []
+                continue
             rows = []
             for p in params:
                 rho = stats.spearman(df[p], df[f])
