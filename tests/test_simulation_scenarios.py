@@ -334,3 +334,53 @@ def test_cmg_slew_converges_away_from_singular_gimbal_sets():
     H_N = quat_rotate_to_inertial(r.block("q_BN")[::50], np.array(
         [np.asarray(sc.plant.momentum(x)[0]).ravel() for x in r.x[::50]]))
     assert np.abs(H_N - H_N[0]).max() < 1e-9
+
+
+# ------------------------------------------------------------------ every sensor model
+def test_every_sensor_model_of_the_package_is_exposed_in_scenarios():
+    import importlib
+    import inspect
+    import pkgutil
+
+    import attopt.sensors as pkg
+    from attopt.scenario import schema as S
+    exposed = set(S.EXTRA_SENSOR_CLASSES.values())
+    from attopt.sensors.gyro import GyroSpec
+    from attopt.sensors.star_tracker import StarTracker
+    exposed |= {GyroSpec, StarTracker}
+    found = set()
+    for mod in pkgutil.iter_modules(pkg.__path__):
+        m = importlib.import_module(f"attopt.sensors.{mod.name}")
+        for _, cls in inspect.getmembers(m, inspect.isclass):
+            if cls.__module__ == m.__name__ and callable(getattr(cls, "measure", None)):
+                found.add(cls)
+    from attopt.sensors.base import Sensor         # the protocol itself
+    from attopt.sensors.gyro import Gyro           # the stateful wrapper of GyroSpec
+    missing = {c.__name__ for c in found - exposed - {Gyro, Sensor}}
+    assert not missing, f"sensor models not reachable from a scenario: {missing}"
+
+
+def test_estimation_scenario_flies_every_sensor_model():
+    from attopt.scenario import schema as S
+    from attopt.scenario.loader import scenario_from_dict
+    from attopt.scenario.run import run_scenario
+    d = _load("estimation_leo_slew.yaml")
+    d["sensors"]["extra"] = [{"type": t, "rate_hz": 1} for t in S.EXTRA_SENSOR_MODELS]
+    d = variant(d, duration_s=60, output__settle_s=30)
+    r = run_scenario(scenario_from_dict(d, "all.yaml"))
+    assert set(S.EXTRA_SENSOR_MODELS) <= set(r.sensors)
+    # the vector and quaternion outputs reach the filter
+    assert r.sensors["magnetometer_full"]["accepted"] == 60
+    assert r.sensors["gps_attitude"]["accepted"] > 0
+    for n in ("scanning_horizon", "sun_presence"):
+        assert len(r.sensors[n]["valid"]) == 60
+    bad = copy.deepcopy(d)
+    bad["sensors"]["extra"][0]["sigma_a"] = 1e-6
+    with pytest.raises(SpecError, match="sigma_A") as e:
+        scenario_from_dict(bad, "bad.yaml")
+    assert "sensors.extra[0]" in e.value.field
+    bad = copy.deepcopy(d)
+    bad["sensors"]["extra"][0]["sigma_A"] = -1e-6
+    with pytest.raises(SpecError) as e:
+        scenario_from_dict(bad, "bad.yaml")
+    assert "sensors.extra[0]" in e.value.field and "sigma_A" in e.value.field

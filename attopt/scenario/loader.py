@@ -238,7 +238,41 @@ def build_sensors(sen: S.SensorsModel, clock_hz: float, clock_name: str = "the g
             sensors["magnetometer"] = Magnetometer(sigma_T=s.sigma_nT * 1e-9,
                                                    bias_T=np.array(s.bias_nT) * 1e-9,
                                                    rate_hz=s.rate_hz)
+    for i, e in enumerate(sen.extra):
+        with _At(f"sensors.extra[{i}]"):
+            name = e.name or e.type
+            if name in sensors:
+                raise SpecError(f"a second sensor named '{name}'; give each a distinct 'name'",
+                                field="name")
+            _check(e.rate_hz, "rate_hz")
+            sensors[name] = build_extra_sensor(e)
     return sensors
+
+
+def build_extra_sensor(e):
+    """The :mod:`attopt.sensors` object of one ``sensors.extra`` entry (its keys are the
+    class's own SI fields; ``boresight_B`` gives the mounting's boresight)."""
+    import dataclasses
+    import enum
+    cls = S.EXTRA_SENSOR_CLASSES[e.type]
+    kw = {}
+    defaults = {f.name: f.default for f in dataclasses.fields(cls)}
+    for k, v in e.model_dump().items():
+        if k in ("type", "name", "boresight_B"):
+            continue
+        d = defaults.get(k)
+        if isinstance(d, enum.Enum):
+            v = type(d)(v)
+        elif isinstance(v, list):
+            v = np.array(v, dtype=float)
+            if isinstance(d, tuple):
+                v = tuple(tuple(float(x) for x in row) for row in v) if v.ndim == 2 else \
+                    tuple(float(x) for x in v)
+        kw[k] = v
+    if "boresight_B" in type(e).model_fields:
+        with _At("boresight_B"):
+            kw["mounting"] = Mounting.from_boresight(_unit(e.boresight_B, None))
+    return cls(**kw)
 
 
 def build_mekf(e: S.EstimatorModel, g: S.GyroModel):

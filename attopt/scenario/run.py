@@ -125,6 +125,11 @@ def run_scenario(sc: Scenario) -> EstimationRun:
             stars = [s.observe_stars(float(t[k]), q_true[k], omega[k - 1], env[j], rng)
                      for j, k in enumerate(idx)]
             samples[name] = (idx, _frames_to_quaternions(stars))
+        elif getattr(s, "single_time", False) or type(s).__name__ == "GpsAttitudeSensor":
+            # sensors whose measure takes one time (GPS attitude): one call per sample
+            ms = [s.measure(float(t[k]), q_true[k], omega[k - 1], env[j], rng)
+                  for j, k in enumerate(idx)]
+            samples[name] = (idx, _stack_measurements(ms))
         else:
             m = s.measure(t[idx], q_true[idx], omega[idx - 1], env, rng)
             samples[name] = (idx, m)
@@ -150,12 +155,15 @@ def run_scenario(sc: Scenario) -> EstimationRun:
         f.propagate(None if not np.isfinite(wk).all() else wk, dt)
         for name, j in by_epoch.get(k, ()):
             m = samples[name][1]
-            if name == "star_tracker":
+            if name == "star_tracker" or getattr(m, "cov_B", None) is not None:
                 res = (f.update_quaternion(m.value[j], R_B=m.cov_B[j], sensor=name)
                        if m.valid[j] else f.update_quaternion(None, sensor=name))
-            else:
+            elif all(getattr(m, k, None) is not None for k in ("u_B", "ref_N", "sigma_rad")):
                 res = f.update_vector(m.u_B[j] if m.valid[j] else None, m.ref_N[j],
-                                      float(m.sigma_rad[j]), sensor=name)
+                                      float(np.max(np.atleast_1d(m.sigma_rad[j]))),
+                                      sensor=name)
+            else:
+                continue        # scalar, binary or code output: recorded, not filtered
             status[name][j] = STATUS_CODES[res.status]
             nis[name][j] = res.nis
         if r_i < len(rec) and rec[r_i] == k:
@@ -194,6 +202,20 @@ def run_scenario(sc: Scenario) -> EstimationRun:
     return EstimationRun(sc, t[rec], qt, out_q, err, np.sqrt(out_P[:, :3]), bias_true[rec],
                          out_b, np.sqrt(out_P[:, 3:]), sensors, wahba, np.asarray(gyro.valid),
                          analytic)
+
+
+def _stack_measurements(ms):
+    """One namespace of stacked arrays from single-time measurements (value, valid, u_B,
+    ref_N, sigma_rad, cov_B where present)."""
+    out = {"value": np.array([np.asarray(m.value, dtype=float) for m in ms]),
+           "valid": np.array([bool(np.all(m.valid)) for m in ms])}
+    for key in ("u_B", "ref_N", "sigma_rad", "cov_B"):
+        vals = [getattr(m, key, None) for m in ms]
+        if all(v is not None for v in vals):
+            out[key] = np.array([np.asarray(v, dtype=float) for v in vals])
+        else:
+            out[key] = None
+    return SimpleNamespace(**out)
 
 
 def _star_arrays(frames):

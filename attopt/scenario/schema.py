@@ -16,7 +16,7 @@ scenario objects are built in :mod:`attopt.scenario.loader`.
 """
 from __future__ import annotations
 
-from typing import Annotated, List, Literal, Optional
+from typing import Annotated, List, Literal, Optional, Union
 
 from pydantic import ConfigDict, Field, model_validator
 
@@ -98,11 +98,83 @@ class MagnetometerModel(_Strict):
     bias_nT: Vec3 = [0.0, 0.0, 0.0]
 
 
+# ------------------------------------------------------------------ every other sensor model
+def _sensor_classes():
+    from attopt.sensors import gps_attitude, horizon, magnetometer, spin_sun_sensor
+    from attopt.sensors import sun_sensors as ss
+    return {"cosine_sun": ss.CosineSunSensor, "two_cell_sun": ss.TwoCellSunSensor,
+            "four_cell_sun": ss.FourCellSunSensor,
+            "refractive_slit_sun": ss.RefractiveSlitSunSensor,
+            "sun_presence": ss.SunPresenceSensor, "digital_sun": ss.DigitalSunSensor,
+            "spin_sun": spin_sun_sensor.TwoSlitSpinSunSensor,
+            "static_horizon": horizon.StaticHorizonSensor,
+            "scanning_horizon": horizon.ScanningHorizonSensor,
+            "magnetometer_full": magnetometer.Magnetometer,
+            "gps_attitude": gps_attitude.GpsAttitudeSensor}
+
+
+#: ``sensors.extra[].type`` -> sensor class of :mod:`attopt.sensors` (every model the package
+#: has besides the gyro and star tracker, which have their own sections)
+EXTRA_SENSOR_CLASSES = _sensor_classes()
+
+_SKIP = {"mounting", "constellation", "reference_field"}
+
+
+def _extra_model(tag, cls):
+    """A strict model whose keys are the sensor dataclass's own SI fields (units in their
+    names: ``_rad``, ``_m``, ``_A``, ``_T``, ``_s``, ``_hz``), defaults from the class."""
+    import dataclasses
+    import enum
+
+    import numpy as np
+    from pydantic import create_model
+    fields = {"type": (Literal[tag], ...), "name": (Optional[str], None)}
+    names = {f.name for f in dataclasses.fields(cls)}
+    if "mounting" in names:
+        fields["boresight_B"] = (Vec3, [0.0, 0.0, 1.0])
+    for f in dataclasses.fields(cls):
+        if f.name in _SKIP:
+            continue
+        if f.default is not dataclasses.MISSING:
+            d = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            d = f.default_factory()
+        else:
+            fields[f.name] = (float, ...)
+            continue
+        if isinstance(d, bool):
+            fields[f.name] = (bool, d)
+        elif isinstance(d, enum.Enum):
+            fields[f.name] = (Literal[tuple(m.value for m in type(d))], d.value)
+        elif isinstance(d, (int, np.integer)) and not isinstance(d, bool):
+            fields[f.name] = (int, int(d))
+        elif isinstance(d, (float, np.floating)):
+            fields[f.name] = (float, float(d))
+        else:
+            a = np.asarray(d, dtype=float)
+            if a.shape == (3,):
+                fields[f.name] = (Vec3, a.tolist())
+            elif a.ndim == 2 and a.shape[-1] == 3:
+                fields[f.name] = (List[Vec3], a.tolist())
+            elif a.shape == (3, 3):
+                fields[f.name] = (List[Vec3], a.tolist())
+    model = create_model(f"{cls.__name__}Model", __base__=_Strict, **fields)
+    model.__doc__ = (f"``type: {tag}`` -- :class:`{cls.__module__}.{cls.__name__}`; keys are "
+                     "its fields (SI units in the names).")
+    return model
+
+
+EXTRA_SENSOR_MODELS = {tag: _extra_model(tag, cls) for tag, cls in EXTRA_SENSOR_CLASSES.items()}
+ExtraSensorModel = Annotated[Union[tuple(EXTRA_SENSOR_MODELS.values())],
+                             Field(discriminator="type")]
+
+
 class SensorsModel(_Strict):
     gyro: Optional[GyroModel] = None
     star_tracker: Optional[StarTrackerModel] = None
     sun_sensor: Optional[SunSensorModel] = None
     magnetometer: Optional[MagnetometerModel] = None
+    extra: List[ExtraSensorModel] = []
 
 
 class MEKFModel(_Strict):

@@ -126,11 +126,13 @@ class MEKFNavigation:
                 if getattr(meas, "cov_B", None) is not None and np.size(meas.value) == 4:
                     self.mekf.update_quaternion(np.asarray(meas.value), R_B=np.asarray(meas.cov_B),
                                                 sensor=name)
-                elif getattr(meas, "u_B", None) is not None:
+                elif all(getattr(meas, k, None) is not None
+                         for k in ("u_B", "ref_N", "sigma_rad")):
                     if name == "magnetometer":
                         self._B = np.asarray(meas.value, dtype=float)
                     self.mekf.update_vector(np.asarray(meas.u_B), np.asarray(meas.ref_N),
                                             float(np.max(meas.sigma_rad)), sensor=name)
+                # scalar, binary and code outputs are counted, not filtered
         h = _actuator_states(self.plant, x)
         qe = self.mekf.q_BN
         we = self._w - self.mekf.bias_B
