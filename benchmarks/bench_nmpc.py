@@ -8,8 +8,8 @@ interval, zero-order hold, 120 steps from rest at identity to 60 deg about [1, 1
 Any engine registered with :func:`attopt.mpc.nmpc.register_backend` (e.g. the generated C, "c")
 is run too.
 
-Figures per option: per-step wall time of ``step`` (median / p99 / max, us) and CPU time
-(median, us; the machine is shared, CPU time is the better estimate of an idle machine), RTI
+Figures per option: per-step wall time of ``step`` (median / p99 / max / min, us; on a shared
+machine the minimum is the closest to an idle machine's typical step) and CPU time (median), RTI
 feedback (latency) and preparation medians, iterations per step, final attitude error (deg),
 time after which the error stays below 0.1 deg (s, on the plant's 0.05 s grid), sum |u|^2 dt
 (N^2 m^2 s), max |h_w| (N m s), fallbacks; speed-up against do-mpc.
@@ -53,6 +53,25 @@ class _Attopt:
     @property
     def fallbacks(self):
         return self.ctl.n_fallbacks
+
+
+class _FullC:
+    """The generated C controller step (``attopt.codegen.nmpc_backend.CController``)."""
+
+    def __init__(self):
+        from attopt.codegen.nmpc_backend import CController
+        self.plant = b2_plant()
+        self._c = CController(NMPC(self.plant, b2_spec(), AttitudeReference(b2_target())))
+        self.fallbacks = 0
+
+    def reset(self):
+        self._c.reset()
+
+    def step(self, t, x):
+        u, info = self._c.step(t, x)
+        if str(info.get("fallback", "none")).lower() not in ("none", "0"):
+            self.fallbacks += 1
+        return u, 1, np.nan, np.nan
 
 
 class _DoMPC:
@@ -143,7 +162,7 @@ def closed_loop(ctl, repeat=1):
     us = 1e6 * np.array(wall)
     return {
         "median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
-        "max_us": float(np.max(us)), "cpu_median_us": float(1e6 * np.median(cpu)),
+        "max_us": float(np.max(us)), "min_us": float(np.min(us)), "cpu_median_us": float(1e6 * np.median(cpu)),
         "feedback_median_us": float(1e6 * np.nanmedian(fb)) if np.any(np.isfinite(fb)) else np.nan,
         "prep_median_us": float(1e6 * np.nanmedian(prep)) if np.any(np.isfinite(prep)) else np.nan,
         "iters_mean": float(np.mean(its)), "iters_max": int(np.max(its)),
@@ -169,6 +188,11 @@ def main(argv=None):
                 lambda: _Attopt(NMPCSolver.SQP_GAUSS_NEWTON, qp=QPBackend.HPIPM), 1),
                ("sqpmethod exact Hessian", lambda: _Attopt(NMPCSolver.SQP_EXACT), 1),
                ("IPOPT", lambda: _Attopt(NMPCSolver.IPOPT), 1)]
+    try:  # the generated C (codegen issue): registers backend "c" when importable
+        import attopt.codegen.nmpc_backend  # noqa: F401
+        options.append(("generated C, full step", _FullC, a.repeat))
+    except Exception as err:  # noqa: BLE001 - optional part of the benchmark
+        print(f"  (generated C not available: {err})")
     for name in sorted(BACKENDS):
         options.append((f"RTI / {name} (registered)",
                         lambda name=name: _Attopt(NMPCSolver.RTI, backend=name), a.repeat))
@@ -189,7 +213,8 @@ def main(argv=None):
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\nB2 RW4-NMPC, {B2_STEPS} steps of {DT} s, N = 20; load average {load:.2f} on "
           f"{os.cpu_count()} cores (shared machine: wall times are pessimistic)")
-    hdr = (f"{'option':32s} {'med us':>9s} {'p99 us':>9s} {'max us':>9s} {'cpu us':>8s} "
+    hdr = (f"{'option':32s} {'med us':>9s} {'p99 us':>9s} {'max us':>9s} {'min us':>8s} "
+           f"{'cpu us':>8s} "
            f"{'fb us':>7s} {'prep us':>8s} {'it/step':>7s} {'err deg':>9s} {'settle s':>8s} "
            f"{'sum u2 dt':>10s} {'max|hw|':>8s} {'fb':>3s} {'x do-mpc':>8s}")
     print(hdr)
@@ -197,7 +222,7 @@ def main(argv=None):
     for r in rows:
         sp = ref["median_us"] / r["median_us"] if ref else float("nan")
         print(f"{r['name']:32s} {r['median_us']:9.0f} {r['p99_us']:9.0f} {r['max_us']:9.0f} "
-              f"{r['cpu_median_us']:8.0f} {r['feedback_median_us']:7.0f} "
+              f"{r['min_us']:8.0f} {r['cpu_median_us']:8.0f} {r['feedback_median_us']:7.0f} "
               f"{r['prep_median_us']:8.0f} {r['iters_mean']:7.2f} {r['final_err_deg']:9.2e} "
               f"{r['settle_s']:8.2f} {r['energy']:10.6f} {r['hmax']:8.4f} {r['fallbacks']:3d} "
               f"{sp:8.1f}")
