@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import inspect
+import math
 import threading
 
 import numpy as np
@@ -48,7 +49,8 @@ def _numeric(v):
     if isinstance(v, (int, float, np.integer, np.floating)):
         return np.asarray(v, dtype=float)
     if isinstance(v, np.ndarray):
-        return v if v.dtype.kind in "fc" else (v.astype(float) if v.dtype.kind in "iu" else None)
+        k = v.dtype.kind
+        return v if k == "f" else (v.astype(float) if k in "iu" else None)
     if isinstance(v, (list, tuple)) and v:
         try:
             a = np.asarray(v)
@@ -121,27 +123,50 @@ def checked(fn=None, *, positive=(), nonneg=(), nonzero=(), within=None, allow_i
             yield (names[i] if i < len(names) else f"{star or 'args'}[{i - len(names)}]"), v
         yield from kwargs.items()
 
+    domain = positive | nonneg | nonzero | set(within)
+
+    def _scalar_domain(v, name):
+        if name in positive and not v > 0:
+            raise SpecError(f"{qual}: must be positive, got {v:.6g}", field=name)
+        if name in nonneg and v < 0:
+            raise SpecError(f"{qual}: must be >= 0, got {v:.6g}", field=name)
+        if name in within and not within[name][0] <= v <= within[name][1]:
+            lo, hi = within[name]
+            raise SpecError(f"{qual}: must be in [{lo:.6g}, {hi:.6g}], got {v:.6g}", field=name)
+        if name in nonzero and v == 0:
+            raise SpecError(f"{qual}: must be non-zero", field=name)
+
     def check(args, kwargs):
         arrays = {}
         for name, v in arguments(args, kwargs):
             if name in skip:
+                continue
+            tv = type(v)
+            if tv is float or tv is int:
+                # fast path: a plain number
+                if not math.isfinite(v) and not (name in allow_inf and not math.isnan(v)):
+                    raise NonFiniteArgument(f"{qual}: must be finite, got {v}", field=name)
+                if name in domain:
+                    _scalar_domain(v, name)
                 continue
             a = _numeric(v)
             if a is None:
                 continue
             arrays[name] = a
             if name in allow_inf:
-                if np.any(np.isnan(a)):
+                if np.isnan(a).any():
                     raise NonFiniteArgument(f"{qual}: must not be NaN", field=name)
-            elif not np.all(np.isfinite(a)):
+            elif not np.isfinite(a).all():
                 raise NonFiniteArgument(f"{qual}: must be finite, got {_short(v)}", field=name)
-            if name in positive and np.any(a <= 0):
+            if name not in domain:
+                continue
+            if name in positive and (a <= 0).any():
                 raise SpecError(f"{qual}: must be positive, got {_short(v)}", field=name)
-            if name in nonneg and np.any(a < 0):
+            if name in nonneg and (a < 0).any():
                 raise SpecError(f"{qual}: must be >= 0, got {_short(v)}", field=name)
             if name in within:
                 lo, hi = within[name]
-                if np.any(a < lo) or np.any(a > hi):
+                if (a < lo).any() or (a > hi).any():
                     raise SpecError(f"{qual}: must be in [{lo:.6g}, {hi:.6g}], got {_short(v)}",
                                     field=name)
             if name in nonzero:
@@ -156,9 +181,9 @@ def checked(fn=None, *, positive=(), nonneg=(), nonzero=(), within=None, allow_i
             return fn(*args, **kwargs)
         arrays = check(args, kwargs)
         _STATE.inside = True
+        old = np.seterr(all="ignore")
         try:
-            with np.errstate(all="ignore"):
-                out = fn(*args, **kwargs)
+            out = fn(*args, **kwargs)
         except AttoptError:
             raise
         except np.linalg.LinAlgError as exc:
@@ -171,6 +196,7 @@ def checked(fn=None, *, positive=(), nonneg=(), nonzero=(), within=None, allow_i
         except (OverflowError, ZeroDivisionError, FloatingPointError) as exc:
             raise NonFiniteError(f"{qual}: {exc}") from None
         finally:
+            np.seterr(**old)
             _STATE.inside = False
         if nonfinite_out == "inf":
             _no_nan(out, qual)
