@@ -384,3 +384,26 @@ def test_estimation_scenario_flies_every_sensor_model():
     with pytest.raises(SpecError) as e:
         scenario_from_dict(bad, "bad.yaml")
     assert "sensors.extra[0]" in e.value.field and "sigma_A" in e.value.field
+
+
+# ------------------------------------------------------------------ the documented schema
+def test_scenario_schema_doc_is_generated_from_the_models():
+    from attopt.scenario import schema as S
+    text = (ROOT / "docs" / "scenario-schema.md").read_text()
+    assert text == S.schema_markdown(), ("docs/scenario-schema.md is stale: regenerate it "
+                                         "with python -m attopt.scenario.schema")
+
+
+def test_every_scenario_key_is_documented_and_every_documented_key_exists():
+    from attopt.scenario import schema as S
+    for title, name in S._SECTIONS:
+        model = getattr(S, name)
+        docs = S.KEY_DOCS[name]
+        assert set(docs) == set(model.model_fields), (name, set(docs) ^ set(model.model_fields))
+        assert all(docs.values()), name
+    documented = {n for _, n in S._SECTIONS}
+    import pydantic
+    models = {n for n in dir(S) if isinstance(getattr(S, n), type)
+              and issubclass(getattr(S, n), pydantic.BaseModel)
+              and getattr(S, n).__module__ == S.__name__ and not n.startswith("_")}
+    assert models - documented == set(), models - documented

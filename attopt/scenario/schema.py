@@ -1,6 +1,7 @@
 """YAML schema of scenarios (pydantic models; strict: unknown keys are refused), documented key
-by key in ``docs/scenario-schema.md`` (generated from these models: ``python -m
-attopt.scenario.schema_doc``; a test keeps the two equal).
+by key in ``docs/scenario-schema.md`` (generated from these models by :func:`schema_markdown`:
+``python -m attopt.scenario.schema > docs/scenario-schema.md``; a test keeps the two equal and
+checks that every key is described).
 
 One schema for both kinds of scenario: an *estimation* scenario (``attopt estimate``) flies a
 prescribed attitude (``attitude``) past its sensors and estimators; a *closed-loop* scenario
@@ -364,3 +365,255 @@ class ScenarioFile(_Strict):
             if missing:
                 raise ValueError(f"a closed-loop scenario needs {', '.join(missing)}")
         return self
+
+
+# ------------------------------------------------------------------ the key-by-key reference
+_SECTIONS = [
+    ("top level", "ScenarioFile"), ("orbit", "OrbitModel"),
+    ("attitude (estimation scenarios)", "AttitudeModel"), ("sensors", "SensorsModel"),
+    ("sensors.gyro", "GyroModel"), ("sensors.star_tracker", "StarTrackerModel"),
+    ("sensors.sun_sensor", "SunSensorModel"), ("sensors.magnetometer", "MagnetometerModel"),
+    ("estimator", "EstimatorModel"), ("estimator.mekf", "MEKFModel"),
+    ("estimator.wahba", "WahbaModel"), ("output", "OutputModel"),
+    ("environment (closed loop)", "SimEnvironmentModel"),
+    ("environment.solar_pressure", "SolarPressureModel"),
+    ("environment.aerodynamic", "AerodynamicModel"), ("manoeuvre", "ManoeuvreModel"),
+    ("controller", "ControllerModel"), ("controller.pd", "PDModel"),
+    ("controller.bdot", "BDotModel"), ("controller.momentum_dumping", "DumpingModel"),
+    ("hardware[]", "HardwareModel"), ("faults[]", "FaultModel"),
+    ("simulation", "SimulationModel"),
+]
+
+#: one line per key: what it means (units and defaults come from the models themselves)
+KEY_DOCS = {
+    "ScenarioFile": {
+        "name": "scenario name (also the default output folder results/<name>)",
+        "description": "free text", "seed": "seed of every random stream (runs repeat exactly)",
+        "duration_s": "length of the run", "orbit": "the orbit (section below)",
+        "attitude": "prescribed attitude profile: makes the file an estimation scenario",
+        "sensors": "sensors flown (section below)", "estimator": "navigation filter",
+        "output": "recording and evaluation", "spacecraft": "as in docs/problem-schema.md: "
+        "inertia_kg_m2 is the body inertia WITHOUT the wheels' spin inertia about their axes "
+        "(the total J + sum Is a a^T is used where the mass distribution matters, e.g. the "
+        "gravity gradient)",
+        "actuators": "as in docs/problem-schema.md (reaction_wheels, cmg, magnetorquers, "
+        "thrusters, body_torque)",
+        "initial": "initial attitude, rate and actuator states, as the problems' 'initial'",
+        "environment": "environment torques of the truth model", "controller":
+        "the controller: makes the file a closed-loop scenario (attopt simulate)",
+        "manoeuvre": "what the controller flies", "hardware": "actuator hardware effects, one "
+        "entry per actuator set", "faults": "injected faults", "simulation": "loop rate and "
+        "truth integration step"},
+    "OrbitModel": {"altitude_km": "circular orbit altitude above the equatorial radius",
+                   "inclination_deg": "inclination", "raan_deg": "right ascension of the "
+                   "ascending node", "arg_latitude_deg": "argument of latitude at t = 0",
+                   "epoch_jd": "Julian date of t = 0 (Sun ephemeris and Earth rotation agree); "
+                   "none: J2000 Sun, field GMST 0"},
+    "AttitudeModel": {"profile": "constant_rate (q0_BN, rate_deg_s) or nadir (B = LVLH)",
+                      "q0_BN": "initial attitude, scalar last", "rate_deg_s": "body rate"},
+    "SensorsModel": {"gyro": "rate-integrating IMU; drives the MEKF",
+                     "star_tracker": "star tracker", "sun_sensor": "four-cell Sun sensor",
+                     "magnetometer": "three-axis magnetometer",
+                     "extra": "any other sensor model of attopt.sensors: a list of entries "
+                     "with 'type' (table below), an optional unique 'name', 'boresight_B' and "
+                     "the class's own fields (SI units in the names)"},
+    "GyroModel": {"rate_hz": "sample rate", "arw_rad_sqrt_s": "angle random walk (rate noise)",
+                  "rrw_rad_s_sqrt_s": "rate random walk (bias drift)",
+                  "bias_deg_h": "initial bias", "lsb_rad_s": "quantisation step (0: none)"},
+    "StarTrackerModel": {
+        "rate_hz": "frame rate", "boresight_B": "boresight direction in B",
+        "output": "quaternion (attitude solution) or star_vectors (stars through the focal "
+        "plane, QUEST per frame)", "sigma_cross_arcsec": "1-sigma error across the boresight",
+        "sigma_roll_arcsec": "1-sigma error about the boresight",
+        "sigma_centroid_um": "star centroid noise (star_vectors)",
+        "focal_length_mm": "focal length (star_vectors)", "mag_limit": "faintest magnitude",
+        "max_stars": "stars used per frame", "fov_half_angle_deg": "field of view half-angle",
+        "sun_exclusion_deg": "Sun exclusion half-angle", "earth_exclusion_deg":
+        "Earth-limb exclusion angle", "max_rate_deg_s": "tracking rate limit"},
+    "SunSensorModel": {"type": "four_cell", "rate_hz": "sample rate",
+                       "boresight_B": "boresight in B", "fov_half_angle_deg": "field of view",
+                       "cell_tilt_deg": "cell tilt from the boresight",
+                       "current_max_A": "cell current at normal incidence",
+                       "sigma_A": "cell current noise, 1-sigma (same scale as current_max_A)"},
+    "MagnetometerModel": {"rate_hz": "sample rate", "sigma_nT": "noise per axis, 1-sigma",
+                          "bias_nT": "constant bias per axis"},
+    "EstimatorModel": {"navigation": "mekf (sensors + filter) or truth (perfect knowledge; "
+                       "closed loop only)", "mekf": "filter settings", "wahba":
+                       "per-epoch Wahba solution from the vector sensors (estimation only)"},
+    "MEKFModel": {"initial_error_deg": "initial estimate error angle",
+                  "initial_error_axis_B": "its axis", "sigma0_att_deg": "initial attitude "
+                  "sigma", "sigma0_bias_deg_h": "initial bias sigma", "gating": "chi-square "
+                  "innovation gate", "gate_probability": "gate probability",
+                  "reset_after_rejections": "reset after this many rejections in a row",
+                  "underweighting": "measurement underweighting factor",
+                  "underweighting_ratio": "prior/measurement ratio where it applies"},
+    "WahbaModel": {"method": "Wahba solver", "sensors": "vector sensors of the problem"},
+    "OutputModel": {"record_rate_hz": "record rate (divides the gyro or loop rate)",
+                    "settle_s": "statistics from this time on", "pointing_requirement_deg":
+                    "pointing requirement after settle_s (closed loop: exit 1 if missed)"},
+    "SimEnvironmentModel": {
+        "gravity_gradient": "gravity-gradient torque with the total inertia J + sum Is a a^T",
+        "residual_dipole_Am2": "residual magnetic dipole in B (torque m x B in the field model)",
+        "solar_pressure": "flat-plate solar radiation pressure (Sun direction of t = 0)",
+        "aerodynamic": "flat-plate drag, non-rotating atmosphere",
+        "disturbance_Nm": "constant disturbance torque", "disturbance_frame": "its frame, B or N"},
+    "SolarPressureModel": {"area_m2": "illuminated area", "cp_offset_m": "centre of pressure "
+                           "from the centre of mass, in B", "reflectivity": "reflectivity "
+                           "(force factor 1 + reflectivity)"},
+    "AerodynamicModel": {"area_m2": "ram area", "cp_offset_m": "centre of pressure from the "
+                         "centre of mass, in B", "drag_coefficient": "C_D",
+                         "density_kg_m3": "constant density; none: exponential atmosphere"},
+    "ManoeuvreModel": {"type": "hold (target), slew (to target), nadir (track LVLH), "
+                       "detumble (B-dot)", "target": "target attitude (and rate), as the "
+                       "problems' 'final'", "objective": "of the slew a slew_tracking "
+                       "controller tracks", "final_time_s": "its final time (minimum energy)"},
+    "ControllerModel": {"type": "pd (Basilisk's mrpFeedback), bdot, slew_tracking (solve the "
+                        "slew, track it with feed-forward + mrpFeedback), nmpc",
+                        "rate_hz": "controller rate (divides the loop rate; nmpc: 1/dt_s)",
+                        "allocator": "qp (attopt.mpc.allocation) or pinv (wheels' "
+                        "pseudo-inverse, Basilisk's rwMotorTorque)", "pd": "PD/PID gains",
+                        "bdot": "B-dot gain", "nmpc": "NMPC controller (docs/nmpc-schema.md)",
+                        "momentum_dumping": "magnetic momentum dumping beside the controller"},
+    "PDModel": {"K_Nm": "attitude gain K (torque per MRP)", "P_Nms": "rate gain P",
+                "Ki_per_s": "integral gain Ki (0: off)", "integral_limit":
+                "per-component limit of the integrated K sigma dt", "control_law_type":
+                "mrpFeedback's controlLawType (0: (omega_RN + Ki z) x H, 1: omega x H)"},
+    "BDotModel": {"gain_Am2_s_T": "m = -k dB/dt gain", "bang_bang": "full dipole, sign law"},
+    "DumpingModel": {"gain_per_s": "T_des = -k A (h_w - bias)", "rate_hz": "its rate"},
+    "HardwareModel": {"actuator": "which actuator set", "delay_samples": "command delay in "
+                      "loop periods", "lsb": "command quantisation step (the input's unit)",
+                      "modulation": "thrusters: none, pwm (min. impulse bit) or pwpf",
+                      "pwpf_Km": "PWPF filter gain", "pwpf_Tm_s": "PWPF filter time "
+                      "constant", "pwpf_u_on": "Schmitt trigger on level", "pwpf_u_off":
+                      "Schmitt trigger off level"},
+    "FaultModel": {"type": "actuator_failure, sensor_outage or gyro_bias_jump",
+                   "time_s": "when (failure, bias jump)", "actuator": "failed set",
+                   "index": "failed actuator (0-based)", "detection_delay_s":
+                   "FDIR delay before the allocator drops it", "sensor": "sensor name "
+                   "(outage)", "start_s": "outage start", "end_s": "outage end",
+                   "delta_deg_h": "gyro bias step"},
+    "SimulationModel": {"rate_hz": "loop rate (truth control period 1/rate_hz)",
+                        "max_step_s": "largest RK4 step of the truth (sub-steps per period)"},
+}
+
+_UNITS = [("_rad_s_sqrt_s", "rad/s^(3/2)"), ("_rad_sqrt_s", "rad/s^(1/2)"),
+          ("_Am2_s_T", "A m^2 s/T"), ("_kg_m3", "kg/m^3"), ("_deg_h", "deg/h"),
+          ("_deg_s", "deg/s"), ("_rad_s", "rad/s"), ("_per_s", "1/s"), ("_arcsec", "arcsec"),
+          ("_Nms", "N m s"), ("_Nm", "N m"), ("_Am2", "A m^2"), ("_m2", "m^2"),
+          ("_km", "km"), ("_mm", "mm"), ("_um", "um"), ("_nT", "nT"), ("_deg", "deg"),
+          ("_rad", "rad"), ("_hz", "Hz"), ("_jd", "days (Julian date)"), ("_Tm_s", "s"),
+          ("_s", "s"), ("_m", "m"), ("_A", "A"), ("_T", "T")]
+
+
+def _unit(key: str) -> str:
+    for suf, u in _UNITS:
+        if key.endswith(suf):
+            return u
+    return "-"
+
+
+def _type_name(f) -> str:
+    import typing
+
+    from pydantic import BaseModel
+    t = f.annotation
+    args = typing.get_args(t)
+    if typing.get_origin(t) is Union and type(None) in args:
+        rest = [a for a in args if a is not type(None)]
+        t = rest[0] if len(rest) == 1 else t
+    if typing.get_origin(t) is Annotated:
+        t = typing.get_args(t)[0]
+    if isinstance(t, type) and issubclass(t, BaseModel):
+        return "section" if t.__module__ == __name__ else "section (problem schema)"
+    text = repr(t).replace("typing.", "")
+    if typing.get_origin(t) is Literal or "Literal[" in text:
+        vals = text[text.index("Literal[") + 8:].split("]")[0]
+        return "one of " + vals.replace("'", "")
+    for word, name in (("List[List", "list of 3-vectors"), ("List[Annotated[Union", "list"),
+                       ("List[", "list"), ("bool", "bool"), ("int", "int"),
+                       ("float", "number"), ("str", "text"), ("dict", "mapping")):
+        if word in text:
+            return name
+    return getattr(t, "__name__", text)
+
+
+def _default(f) -> str:
+    if f.is_required():
+        return "**required**"
+    d = f.default
+    if d is None:
+        return "none"
+    if isinstance(d, StrictModel):
+        return "(defaults)"
+    if isinstance(d, list) and not d:
+        return "[]"
+    if d == "":
+        return '`""`'
+    return f"`{d}`"
+
+
+def _table(model) -> list:
+    docs = KEY_DOCS.get(model.__name__, {})
+    rows = ["| key | type | unit | default | meaning |", "|---|---|---|---|---|"]
+    for name, f in model.model_fields.items():
+        rows.append(f"| `{name}` | {_type_name(f)} | {_unit(name)} | {_default(f)} | "
+                    f"{docs.get(name, '')} |")
+    return rows
+
+
+def schema_markdown() -> str:
+    """``docs/scenario-schema.md``: every key of every scenario section with its type, unit,
+    default and meaning, generated from these models (a test keeps the file equal to it)."""
+    g = globals()
+    out = ["# Scenario files (`attopt estimate`, `attopt simulate`)", "",
+           "<!-- generated from attopt/scenario/schema.py by "
+           "`python -m attopt.scenario.schema > docs/scenario-schema.md`; do not edit -->", "",
+           "One schema for both kinds. An **estimation** scenario (`attopt estimate`) flies a "
+           "prescribed `attitude` past its sensors and estimators. A **closed-loop** scenario "
+           "(`attopt simulate`) has a `controller`, `spacecraft`, `actuators`, `initial` and "
+           "`manoeuvre` instead, and flies the spacecraft under its own control: truth "
+           "(RK4 fold over each loop period, `q_BN` renormalised once per period), navigation "
+           "(perfect or gyro + sensors + MEKF), controllers at their own rates, allocation, "
+           "actuator hardware (delay, quantisation, failure, saturation, torque-speed line, "
+           "thruster PWM/PWPF). Keys carry their unit; a bare `rate` or `angle` is refused "
+           "and unknown keys get a 'did you mean'. Every error names the file and the "
+           "field. Shipped examples: `problems/estimation_*.yaml`, `problems/sim_*.yaml`.", "",
+           "The `spacecraft`, `actuators`, `initial` and `manoeuvre.target` sections are "
+           "those of the slew problems ([problem-schema.md](problem-schema.md)): "
+           "`spacecraft.inertia_kg_m2` is the body inertia *without* the wheels' spin inertia "
+           "about their axes (the wheel momenta `h_w` are the rotors' absolute momenta); the "
+           "gravity gradient uses the total inertia `J + sum Is a a^T`. The `controller.nmpc` "
+           "mapping is an NMPC controller file ([nmpc-schema.md](nmpc-schema.md)).", "",
+           "Rates: every sensor rate divides the gyro rate (estimation) or the loop rate "
+           "`simulation.rate_hz` (closed loop); controller and record rates divide the loop "
+           "rate. A command computed from the state at `t_k` acts over `[t_k, t_k+1)` (plus "
+           "`hardware[].delay_samples`).", "",
+           "MEKF pointing bound (closed loop, PD law; derived in "
+           "`tests/test_simulation_scenarios.py`): with Farrenkopf's steady-state filter sigma "
+           "per axis `sigma_F,i` (gyro ARW/RRW, star-tracker cross/roll noise, its update "
+           "interval) and the control jitter `sigma_c^2 = ARW^2 P / (2 K/4)` per axis, the "
+           "pointing error norm stays below `3 s` and its RMS below `1.5 s`, "
+           "`s = sqrt(sum_i sigma_F,i^2 + 3 sigma_c^2)`.", ""]
+    for title, name in _SECTIONS:
+        model = g[name]
+        out += [f"## `{title}`", ""] + _table(model) + [""]
+    out += ["## `sensors.extra[]` types", "",
+            "Each entry: `type`, optional `name` (default: the type; unique), `boresight_B` "
+            "(mounting boresight in B, default [0, 0, 1]) where the sensor has a mounting, "
+            "and the fields below (the sensor class's own, SI, its defaults). Direction and "
+            "quaternion outputs update the MEKF; scalar, binary and code outputs are recorded "
+            "(availability, status).", ""]
+    for tag, model in EXTRA_SENSOR_MODELS.items():
+        cls = EXTRA_SENSOR_CLASSES[tag]
+        out += [f"### `{tag}` ({cls.__module__}.{cls.__name__})", ""]
+        rows = ["| key | type | unit | default |", "|---|---|---|---|"]
+        for name, f in model.model_fields.items():
+            if name in ("type", "name", "boresight_B"):
+                continue
+            rows.append(f"| `{name}` | {_type_name(f)} | {_unit(name)} | {_default(f)} |")
+        out += rows + [""]
+    return "\n".join(out)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(schema_markdown(), end="")
