@@ -399,8 +399,8 @@ def _worst_stack(frames, edges, roots):
     return max((best[r] for r in roots if r in best), default=(0, ()))
 
 
-def build_cortex_m7(pkg: FlightPackage, *, float32: bool = False,
-                    entry_points=None) -> TargetReport:
+def build_cortex_m7(pkg: FlightPackage, *, float32: bool = False, entry_points=None,
+                    defines=(), subdir: str | None = None) -> TargetReport:
     """Cross-compile for a Cortex-M7 and report flash, RAM and the worst stack.
 
     The flight code's sizes come from its object files (``arm-none-eabi-size``), the stack
@@ -412,12 +412,13 @@ def build_cortex_m7(pkg: FlightPackage, *, float32: bool = False,
     if tools["arm-none-eabi-gcc"] is None or tools["arm-none-eabi-size"] is None:
         raise CodegenError(f"arm-none-eabi-gcc not found; install it with: "
                            f"{CROSS_INSTALL_COMMAND}")
-    d = pkg.out_dir / ("m7_float" if float32 else "m7")
+    d = pkg.out_dir / (subdir or ("m7_float" if float32 else "m7"))
     d.mkdir(exist_ok=True)
     flags = [*STRICT_FLAGS, *EXTRA_FLAGS, "-O2", *M7_FLAGS, "-ffunction-sections",
              "-fdata-sections", "-fstack-usage", "-fcallgraph-info=su", f"-I{pkg.out_dir}"]
     if float32:
         flags.append("-DATTOPT_FLOAT")
+    flags += [f"-D{x}" for x in defines]
     objs = []
     for s in pkg.sources:
         o = Path(s).with_suffix(".o").name
@@ -451,26 +452,45 @@ def build_cortex_m7(pkg: FlightPackage, *, float32: bool = False,
 def run_qemu(report_or_elf, *, timeout_s: float = 600.0, count_instructions: bool = False):
     """Run the Cortex-M7 driver under ``qemu-arm`` (user mode, ``-cpu max``: user-mode QEMU has
     no M-profile machine; the Thumb-2/FPv5 instructions of the M7 build execute unchanged).
-    Returns stdout, or ``(stdout, instructions)`` with ``count_instructions`` (single-step
-    trace of executed instructions; slow)."""
+    Returns stdout, or ``(stdout, instructions)`` with ``count_instructions``: QEMU single-steps
+    (one translation block per guest instruction) and logs each executed block into a pipe that
+    is counted here (slow: about a few million instructions per second)."""
+    import os
+    import tempfile
+    import threading
     from attopt.codegen import CodegenError
     elf = Path(getattr(report_or_elf, "elf", report_or_elf))
     q = arm_tools()["qemu-arm"]
     if q is None:
         raise CodegenError(f"qemu-arm not found; install it with: {CROSS_INSTALL_COMMAND}")
     cmd = [q, "-cpu", "max"]
-    log = elf.with_suffix(".trace")
-    if count_instructions:
-        cmd += ["-singlestep", "-d", "exec,nochain", "-D", str(log)]
-    res = subprocess.run([*cmd, str(elf)], capture_output=True, text=True, timeout=timeout_s)
+    if not count_instructions:
+        res = subprocess.run([*cmd, str(elf)], capture_output=True, text=True, timeout=timeout_s)
+        if res.returncode not in (0, 1):
+            raise CodegenError(f"qemu-arm run failed (exit {res.returncode}): "
+                               f"{res.stderr[-2000:]}")
+        return res.stdout
+    with tempfile.TemporaryDirectory() as tmp:
+        fifo = Path(tmp) / "trace"
+        os.mkfifo(fifo)
+        count = [0]
+
+        def reader():
+            tail = b""
+            with open(fifo, "rb") as fh:
+                while True:
+                    chunk = fh.read(1 << 20)
+                    if not chunk:
+                        break
+                    buf = tail + chunk
+                    count[0] += buf.count(b"Trace ") - tail.count(b"Trace ")
+                    tail = buf[-5:]
+
+        th = threading.Thread(target=reader, daemon=True)
+        th.start()
+        res = subprocess.run([*cmd, "-singlestep", "-d", "exec,nochain", "-D", str(fifo),
+                              str(elf)], capture_output=True, text=True, timeout=timeout_s)
+        th.join(timeout=60)
     if res.returncode not in (0, 1):
         raise CodegenError(f"qemu-arm run failed (exit {res.returncode}): {res.stderr[-2000:]}")
-    if not count_instructions:
-        return res.stdout
-    n = 0
-    with open(log, "rb") as fh:
-        for line in fh:
-            if line.startswith(b"Trace"):
-                n += 1
-    log.unlink()
-    return res.stdout, n
+    return res.stdout, count[0]

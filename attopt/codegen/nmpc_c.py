@@ -259,7 +259,9 @@ def nmpc_component(nmpc, *, plant_substeps: int = 10, driver_steps: int = 120, x
  */
 #define ATTOPT_HAS_NMPC 1
 #include "nmpc.h"
+#ifndef ATTOPT_NMPC_DRIVER_STEPS
 #define ATTOPT_NMPC_DRIVER_STEPS {src['driver_steps']}
+#endif
 void attopt_nmpc_initial_state(at_real *x);
 void attopt_nmpc_plant(const at_real *x, const at_real *u, at_real *xn);
 """

@@ -45,7 +45,8 @@ def _structs(real):
                     ("A", P), ("lbA", P), ("ubA", P)]
 
     class Settings(ctypes.Structure):
-        _fields_ = [("max_iter", ctypes.c_int), ("feas_tol", real)]
+        _fields_ = [("max_iter", ctypes.c_int), ("feas_tol", real), ("factored", ctypes.c_int),
+                    ("lam", P)]
 
     class Info(ctypes.Structure):
         _fields_ = [("status", ctypes.c_int), ("iterations", ctypes.c_int),
@@ -126,7 +127,7 @@ class CQPSolver:
         if self.feas_tol is not None:
             s.feas_tol = float(self.feas_tol)
         work = np.zeros(3 * n * n + 10 * n + 2 * m + meq + 8, dtype=self._dtype)
-        iwork = np.zeros(3 * n + 2 * m + meq + 8, dtype=np.intc)
+        iwork = np.zeros(5 * n + 4 * m + meq + 8, dtype=np.intc)
         x = np.zeros(n, dtype=self._dtype)
         info = self._Info()
         self._lib.aqp_solve(ctypes.byref(P), ctypes.byref(s), x.ctypes.data_as(PT),

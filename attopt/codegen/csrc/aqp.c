@@ -22,13 +22,15 @@
 typedef struct {
     int n, meq, m, nin;
     at_real *J, *R, *L, *d, *z, *r, *u, *np, *xold, *s;
-    int *act, *excl;
+    int *act, *excl, *isact;
 } aqp_ws;
 
 aqp_settings aqp_default_settings(int n, int m)
 {
     aqp_settings s;
     s.max_iter = 4 * (n + m) + 20;
+    s.factored = 0;
+    s.lam = 0;
 #ifdef ATTOPT_FLOAT
     s.feas_tol = AT_LIT(1e-5);
 #else
@@ -94,18 +96,25 @@ static at_real ineq_slack(const aqp_problem *P, int p, const at_real *x)
     }
 }
 
-/* d = J' np */
+/* d = J' np  (J column-major: column k contiguous) */
 static void compute_d(const aqp_ws *w, const at_real *np)
 {
     const int n = w->n;
     int i, k;
-    for (k = 0; k < n; ++k) w->d[k] = AT_LIT(0.0);
-    for (i = 0; i < n; ++i) {
-        const at_real a = np[i];
-        const at_real *Ji = w->J + (size_t)i * (size_t)n;
-        if (a == AT_LIT(0.0)) continue;
-        for (k = 0; k < n; ++k) w->d[k] += Ji[k] * a;
+    for (k = 0; k < n; ++k) {
+        const at_real *Jk = w->J + (size_t)k * (size_t)n;
+        at_real v = AT_LIT(0.0);
+        for (i = 0; i < n; ++i) v += Jk[i] * np[i];
+        w->d[k] = v;
     }
+}
+
+/* d = J' (sg e_i): the row i of J, times sg (a bound constraint) */
+static void compute_d_box(const aqp_ws *w, int i, at_real sg)
+{
+    const int n = w->n;
+    int k;
+    for (k = 0; k < n; ++k) w->d[k] = sg * w->J[(size_t)k * (size_t)n + (size_t)i];
 }
 
 /* z = J(:, iq:) d(iq:),  r = R(0:iq, 0:iq)^-1 d(0:iq) */
@@ -113,11 +122,12 @@ static void step_directions(const aqp_ws *w, int iq)
 {
     const int n = w->n;
     int i, k;
-    for (i = 0; i < n; ++i) {
-        const at_real *Ji = w->J + (size_t)i * (size_t)n;
-        at_real v = AT_LIT(0.0);
-        for (k = iq; k < n; ++k) v += Ji[k] * w->d[k];
-        w->z[i] = v;
+    for (i = 0; i < n; ++i) w->z[i] = AT_LIT(0.0);
+    for (k = iq; k < n; ++k) {
+        const at_real dk = w->d[k];
+        const at_real *Jk = w->J + (size_t)k * (size_t)n;
+        if (dk == AT_LIT(0.0)) continue;
+        for (i = 0; i < n; ++i) w->z[i] += Jk[i] * dk;
     }
     for (i = iq - 1; i >= 0; --i) {
         at_real v = w->d[i];
@@ -147,11 +157,15 @@ static int add_constraint(aqp_ws *w, int *iq, at_real dd)
             w->d[j - 1] = h;
         }
         xny = ss / (AT_LIT(1.0) + cc);
-        for (k = 0; k < n; ++k) {
-            at_real *Jk = w->J + (size_t)k * (size_t)n;
-            const at_real t1 = Jk[j - 1], t2 = Jk[j];
-            Jk[j - 1] = t1 * cc + t2 * ss;
-            Jk[j] = xny * (t1 + Jk[j - 1]) - t2;
+        {
+            at_real *Ja = w->J + (size_t)(j - 1) * (size_t)n;
+            at_real *Jb = w->J + (size_t)j * (size_t)n;
+            for (k = 0; k < n; ++k) {
+                const at_real t1 = Ja[k], t2 = Jb[k];
+                const at_real a = t1 * cc + t2 * ss;
+                Ja[k] = a;
+                Jb[k] = xny * (t1 + a) - t2;
+            }
         }
     }
     *iq += 1;
@@ -173,6 +187,7 @@ static void delete_constraint(aqp_ws *w, int *iq, int l)
         }
     }
     if (qq < 0) return;
+    if (l >= 0) w->isact[l] = 0;
     for (i = qq; i < *iq - 1; ++i) {
         w->act[i] = w->act[i + 1];
         w->u[i] = w->u[i + 1];
@@ -207,11 +222,15 @@ static void delete_constraint(aqp_ws *w, int *iq, int l)
             Rj[k] = t1 * cc + t2 * ss;
             Rj1[k] = xny * (t1 + Rj[k]) - t2;
         }
-        for (k = 0; k < n; ++k) {
-            at_real *Jk = w->J + (size_t)k * (size_t)n;
-            const at_real t1 = Jk[j], t2 = Jk[j + 1];
-            Jk[j] = t1 * cc + t2 * ss;
-            Jk[j + 1] = xny * (Jk[j] + t1) - t2;
+        {
+            at_real *Ja = w->J + (size_t)j * (size_t)n;
+            at_real *Jb = w->J + (size_t)(j + 1) * (size_t)n;
+            for (k = 0; k < n; ++k) {
+                const at_real t1 = Ja[k], t2 = Jb[k];
+                const at_real a = t1 * cc + t2 * ss;
+                Ja[k] = a;
+                Jb[k] = xny * (a + t1) - t2;
+            }
         }
     }
 }
@@ -234,38 +253,57 @@ static int no_nan(const at_real *v, int len)
     return 1;
 }
 
-/* H = L L' (lower, row-major); then J = L^-T (upper).  Returns 0 if H is not PD. */
-static int factor(const aqp_problem *P, aqp_ws *w)
+/* H = L L' (lower, row-major).  Returns 0 if H is not (numerically) positive definite. */
+static int chol_L(const at_real *H, int n, at_real *L)
 {
-    const int n = w->n;
     int i, j, k;
     at_real tr = AT_LIT(0.0);
-    for (i = 0; i < n; ++i) tr += AT_FABS(P->H[(size_t)i * (size_t)n + (size_t)i]);
+    for (i = 0; i < n; ++i) tr += AT_FABS(H[(size_t)i * (size_t)n + (size_t)i]);
     for (i = 0; i < n; ++i) {
+        const at_real *Li = L + (size_t)i * (size_t)n;
         for (j = 0; j <= i; ++j) {
-            at_real v = P->H[(size_t)i * (size_t)n + (size_t)j];
-            for (k = 0; k < j; ++k)
-                v -= w->L[(size_t)i * (size_t)n + (size_t)k] * w->L[(size_t)j * (size_t)n + (size_t)k];
+            const at_real *Lj = L + (size_t)j * (size_t)n;
+            at_real v = H[(size_t)i * (size_t)n + (size_t)j];
+            for (k = 0; k < j; ++k) v -= Li[k] * Lj[k];
             if (i == j) {
-                if (!(v > AT_LIT(100.0) * AT_EPS * tr / (at_real)n)) return 0;
-                w->L[(size_t)i * (size_t)n + (size_t)i] = AT_SQRT(v);
+                if (!(v > AT_LIT(100.0) * AT_EPS * tr / (at_real)n) || !AT_ISFINITE(v)) return 0;
+                L[(size_t)i * (size_t)n + (size_t)i] = AT_SQRT(v);
             } else {
-                w->L[(size_t)i * (size_t)n + (size_t)j] = v / w->L[(size_t)j * (size_t)n + (size_t)j];
+                L[(size_t)i * (size_t)n + (size_t)j] = v / Lj[j];
             }
         }
     }
-    /* J(j, i) = Linv(i, j) for i >= j; Linv lower, by forward substitution per column j */
-    memset(w->J, 0, (size_t)n * (size_t)n * sizeof(at_real));
-    for (j = 0; j < n; ++j) {
-        w->J[(size_t)j * (size_t)n + (size_t)j] = AT_LIT(1.0) / w->L[(size_t)j * (size_t)n + (size_t)j];
-        for (i = j + 1; i < n; ++i) {
-            at_real v = AT_LIT(0.0);
-            for (k = j; k < i; ++k)
-                v -= w->L[(size_t)i * (size_t)n + (size_t)k] * w->J[(size_t)j * (size_t)n + (size_t)k];
-            w->J[(size_t)j * (size_t)n + (size_t)i] = v / w->L[(size_t)i * (size_t)n + (size_t)i];
-        }
-    }
     return 1;
+}
+
+/* J = L^-T, stored column-major, i.e. the rows of L^-1 (row by row, contiguous updates) */
+static void build_J(const at_real *L, int n, at_real *J)
+{
+    int i, j, k;
+    memset(J, 0, (size_t)n * (size_t)n * sizeof(at_real));
+    for (i = 0; i < n; ++i) {
+        const at_real *Li = L + (size_t)i * (size_t)n;
+        at_real *Yi = J + (size_t)i * (size_t)n;
+        const at_real dinv = AT_LIT(1.0) / Li[i];
+        for (k = 0; k < i; ++k) {
+            const at_real lik = Li[k];
+            const at_real *Yk = J + (size_t)k * (size_t)n;
+            if (lik == AT_LIT(0.0)) continue;
+            for (j = 0; j <= k; ++j) Yi[j] -= lik * Yk[j];
+        }
+        for (j = 0; j < i; ++j) Yi[j] *= dinv;
+        Yi[i] = dinv;
+    }
+}
+
+int aqp_factor(const at_real *H, int n, at_real *work)
+{
+    at_real *L = work + 2 * (size_t)n * (size_t)n;
+    int i;
+    if (n < 1) return AQP_BAD_DIMENSION;
+    for (i = 0; i < n * n; ++i)
+        if (!AT_ISFINITE(H[i])) return AQP_NONFINITE_INPUT;
+    return chol_L(H, n, L) ? AQP_OK : AQP_NOT_CONVEX;
 }
 
 static void finish(const aqp_problem *P, const at_real *x, aqp_ws *w, aqp_info *info)
@@ -328,6 +366,7 @@ int aqp_solve(const aqp_problem *P, const aqp_settings *set, at_real *x, at_real
     w.s = w.xold + n;
     w.act = iwork;
     w.excl = iwork + n + 2;
+    w.isact = w.excl + w.nin;
     for (i = 0; i < n; ++i) x[i] = AT_LIT(0.0);
     /* inputs */
     if (!all_finite(P->H, n * n) || !all_finite(P->g, n) || !all_finite(P->Aeq, P->meq * n) ||
@@ -351,23 +390,54 @@ int aqp_solve(const aqp_problem *P, const aqp_settings *set, at_real *x, at_real
         if (P->ubA != 0 && P->ubA[i] <= -AT_INF) info->status = AQP_INFEASIBLE;
     }
     if (info->status != AQP_OK) return info->status;
-    if (!factor(P, &w)) {
+    if (!set->factored && !chol_L(P->H, n, w.L)) {
         info->status = AQP_NOT_CONVEX;
         return info->status;
     }
-    for (i = 0; i < w.nin; ++i) w.excl[i] = 0;
+    for (i = 0; i < w.nin; ++i) w.excl[i] = w.isact[i] = 0;
     for (i = 0; i < n + 2; ++i) {
         w.u[i] = AT_LIT(0.0);
         w.act[i] = 0;
     }
-    /* unconstrained minimum x = -J J' g */
-    compute_d(&w, P->g);
+    /* unconstrained minimum x = -H^-1 g by the Cholesky factor (L y = -g, L' x = y) */
     for (i = 0; i < n; ++i) {
-        const at_real *Ji = w.J + (size_t)i * (size_t)n;
-        at_real v = AT_LIT(0.0);
-        for (k = 0; k < n; ++k) v += Ji[k] * w.d[k];
-        x[i] = -v;
+        const at_real *Li = w.L + (size_t)i * (size_t)n;
+        at_real v = -P->g[i];
+        for (k = 0; k < i; ++k) v -= Li[k] * w.d[k];
+        w.d[i] = v / Li[i];
     }
+    for (i = n - 1; i >= 0; --i) {
+        at_real v = w.d[i];
+        for (k = i + 1; k < n; ++k) v -= w.L[(size_t)k * (size_t)n + (size_t)i] * x[k];
+        x[i] = v / w.L[(size_t)i * (size_t)n + (size_t)i];
+    }
+    /* J = L^-T only when a constraint has to be added: none violated means x is optimal */
+    if (P->meq == 0) {
+        int viol = 0;
+        for (i = 0; i < 2 * n && !viol; ++i) {
+            if (!ineq_present(P, i)) continue;
+            if ((i < n ? x[i] - P->lbx[i] : P->ubx[i - n] - x[i - n]) < -set->feas_tol) viol = 1;
+        }
+        for (i = 0; i < P->m && !viol; ++i) {
+            const at_real *a = P->A + (size_t)i * (size_t)n;
+            at_real v = AT_LIT(0.0);
+            for (k = 0; k < n; ++k) v += a[k] * x[k];
+            if (has_bound(P->lbA, i) && v - P->lbA[i] < -set->feas_tol) viol = 1;
+            if (has_bound(P->ubA, i) && P->ubA[i] - v < -set->feas_tol) viol = 1;
+        }
+        if (!viol) {
+            if (!all_finite(x, n)) {
+                for (i = 0; i < n; ++i) x[i] = AT_LIT(0.0);
+                info->status = AQP_NONFINITE_OUTPUT;
+                return info->status;
+            }
+            finish(P, x, &w, info);
+            if (set->lam != 0)
+                for (i = 0; i < w.nin; ++i) set->lam[i] = AT_LIT(0.0);
+            return info->status;
+        }
+    }
+    build_J(w.L, n, w.J);
     /* equality constraints, added one by one (full steps) */
     for (i = 0; i < P->meq; ++i) {
         const at_real *a = P->Aeq + (size_t)i * (size_t)n;
@@ -406,18 +476,36 @@ int aqp_solve(const aqp_problem *P, const aqp_settings *set, at_real *x, at_real
     while (it < set->max_iter) {
         int p = -1, l;
         at_real ss = AT_LIT(0.0), sp, t1, t2, t;
-        /* step 1: most violated constraint */
-        for (i = 0; i < w.nin; ++i) {
+        /* step 1: most violated constraint (each general row product formed once) */
+        for (i = 0; i < 2 * n; ++i) {
             at_real s;
-            if (w.excl[i] || !ineq_present(P, i)) continue;
-            s = ineq_slack(P, i, x);
+            if (w.excl[i] || w.isact[i] || !ineq_present(P, i)) continue;
+            s = i < n ? x[i] - P->lbx[i] : P->ubx[i - n] - x[i - n];
             if (s < -set->feas_tol && s < ss) {
-                int active = 0;
-                for (k = w.meq; k < iq; ++k)
-                    if (w.act[k] == i) active = 1;
-                if (!active) {
+                ss = s;
+                p = i;
+            }
+        }
+        for (i = 0; i < P->m; ++i) {
+            const int plo = 2 * n + i, pup = 2 * n + P->m + i;
+            const int hlo = has_bound(P->lbA, i) && !w.excl[plo] && !w.isact[plo];
+            const int hup = has_bound(P->ubA, i) && !w.excl[pup] && !w.isact[pup];
+            const at_real *a = P->A + (size_t)i * (size_t)n;
+            at_real v = AT_LIT(0.0), s;
+            if (!hlo && !hup) continue;
+            for (k = 0; k < n; ++k) v += a[k] * x[k];
+            if (hlo) {
+                s = v - P->lbA[i];
+                if (s < -set->feas_tol && s < ss) {
                     ss = s;
-                    p = i;
+                    p = plo;
+                }
+            }
+            if (hup) {
+                s = P->ubA[i] - v;
+                if (s < -set->feas_tol && s < ss) {
+                    ss = s;
+                    p = pup;
                 }
             }
         }
@@ -431,7 +519,8 @@ int aqp_solve(const aqp_problem *P, const aqp_settings *set, at_real *x, at_real
         for (;;) {
             at_real zn = AT_LIT(0.0), dd = AT_LIT(0.0), d2 = AT_LIT(0.0);
             if (it >= set->max_iter) break;
-            compute_d(&w, w.np);
+            if (p < 2 * n) compute_d_box(&w, p < n ? p : p - n, p < n ? AT_LIT(1.0) : AT_LIT(-1.0));
+            else compute_d(&w, w.np);
             for (k = 0; k < n; ++k) dd += w.d[k] * w.d[k];
             for (k = iq; k < n; ++k) d2 += w.d[k] * w.d[k];
             step_directions(&w, iq);
@@ -473,6 +562,8 @@ int aqp_solve(const aqp_problem *P, const aqp_settings *set, at_real *x, at_real
                     /* numerically dependent: leave it out of the active set from now on */
                     delete_constraint(&w, &iq, p);
                     w.excl[p] = 1;
+                } else {
+                    w.isact[p] = 1;
                 }
                 break;
             }
@@ -496,5 +587,10 @@ int aqp_solve(const aqp_problem *P, const aqp_settings *set, at_real *x, at_real
     }
     finish(P, x, &w, info);
     if (it >= set->max_iter && info->max_violation > set->feas_tol) info->status |= AQP_MAX_ITER;
+    if (set->lam != 0) {       /* multipliers (>= 0) of the inequalities, 0 when inactive */
+        for (i = 0; i < w.nin; ++i) set->lam[i] = AT_LIT(0.0);
+        for (k = w.meq; k < iq; ++k)
+            if (w.act[k] >= 0 && w.act[k] < w.nin) set->lam[w.act[k]] = w.u[k];
+    }
     return info->status;
 }

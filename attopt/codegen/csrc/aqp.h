@@ -28,7 +28,7 @@
 #define AQP_BAD_DIMENSION 32    /* n < 1 or negative sizes */
 
 #define AQP_WORK_SIZE(n, meq, m) (3 * (n) * (n) + 8 * (n) + 2 * (n) + 2 * (m) + (meq) + 8)
-#define AQP_IWORK_SIZE(n, meq, m) ((n) + 2 * (n) + 2 * (m) + (meq) + 8)
+#define AQP_IWORK_SIZE(n, meq, m) ((n) + 4 * (n) + 4 * (m) + (meq) + 8)
 
 typedef struct {
     int n;              /* variables */
@@ -48,6 +48,8 @@ typedef struct {
 typedef struct {
     int max_iter;       /* cap on active-set changes (adds + drops), e.g. 4 (n + m) */
     at_real feas_tol;   /* accepted constraint violation (absolute, units of the row) */
+    int factored;       /* 1: work already holds the factor of H from aqp_factor (same H) */
+    at_real *lam;       /* optional (2n + 2m): multipliers of lbx, ubx, lbA, ubA rows */
 } aqp_settings;
 
 typedef struct {
@@ -60,6 +62,10 @@ typedef struct {
 
 /* default settings for a problem size */
 aqp_settings aqp_default_settings(int n, int m);
+
+/* Factor H once (Cholesky, then J = L^-T) into work, for solves with settings.factored = 1
+ * (e.g. in the preparation phase of an MPC step, before the state is known) */
+int aqp_factor(const at_real *H, int n, at_real *work);
 
 /* Solve; x (n) receives the solution (or the last iterate, see status).  Returns info.status. */
 int aqp_solve(const aqp_problem *prob, const aqp_settings *set, at_real *x, at_real *work,

@@ -15,6 +15,14 @@ static long now_ns(void)
     return (long)ts.tv_sec * 1000000000L + ts.tv_nsec;
 }
 
+/* CPU time of this thread: excludes the time the (shared) machine ran other processes */
+static long cpu_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return (long)ts.tv_sec * 1000000000L + ts.tv_nsec;
+}
+
 int main(void)
 {
 #ifdef ATTOPT_HAS_NMPC
@@ -26,10 +34,10 @@ int main(void)
             attopt_nmpc_initial_state(x);
             nmpc_reset();
             for (k = 0; k < ATTOPT_NMPC_DRIVER_STEPS; ++k) {
-                const long t0 = now_ns();
+                const long c0 = cpu_ns(), t0 = now_ns();
                 const int rc = nmpc_step((at_real)k * NMPC_DT, x, u, &out);
-                const long t1 = now_ns();
-                printf("step %d %ld %d %d\n", k, t1 - t0, rc, out.qp_iterations);
+                const long t1 = now_ns(), c1 = cpu_ns();
+                printf("step %d %ld %d %d %ld\n", k, t1 - t0, rc, out.qp_iterations, c1 - c0);
                 attopt_nmpc_plant(x, u, xn);
                 memcpy(x, xn, sizeof x);
             }
@@ -53,6 +61,7 @@ int main(void)
             (void)alloc_wheels(&ATTOPT_ALLOC_CONFIG, T, h, w, u, a, &info);
             t1 = now_ns();
             printf("alloc %ld %d\n", t1 - t0, info.status);
+            (void)i;
         }
     }
 #endif

@@ -15,6 +15,7 @@
 #define CC (NCOL - 1)                    /* the constant column */
 #define NROWS_FULL (NMPC_N * (NMPC_NH + NMPC_NC + NMPC_NS))
 #define BIG AT_LIT(1e30)
+#define NMPC_GUESS_ROUNDS 10              /* reduced QPs tried before the full one */
 
 /* linearisation (col-major matrices as CasADi writes them) */
 static at_real s_A[NMPC_N][NMPC_NX * NMPC_NX];
@@ -23,7 +24,7 @@ static at_real s_d[NMPC_N][NMPC_NX];
 /* condensed QP */
 static at_real s_G[2][NMPC_NX * NCOL];
 static at_real s_M[NMPC_NR * NCOL];
-static at_real s_QUU[NU_T * NU_T];
+static at_real s_RtR[NMPC_N][NMPC_NU * NMPC_NU];
 static at_real s_QUX[NU_T * NMPC_NX];
 static at_real s_QUc[NU_T];
 static at_real s_H[NMPC_NV * NMPC_NV];
@@ -34,6 +35,16 @@ static at_real s_E[NMPC_NROW1 * NMPC_NX];
 static at_real s_lb0[NMPC_NROW1], s_ub0[NMPC_NROW1];
 static at_real s_lbv[NMPC_NV], s_ubv[NMPC_NV];
 static at_real s_dmax, s_viol;
+static int s_factor = AQP_NONFINITE_INPUT;
+/* working-set guess of the feedback QP: inputs of the shifted plan at a bound are fixed there,
+ * the QP is solved in the free ones and accepted only if the KKT conditions of the full QP hold
+ * (then it is the unique solution); otherwise the full QP is solved */
+static int s_fix[NMPC_NV];             /* 0 free, 1 at lower, 2 at upper bound */
+static int s_free[NMPC_NV], s_nfree, s_full_factored;
+static at_real s_HF[NMPC_NV * NMPC_NV], s_LF[NMPC_NROW1 * NMPC_NV];
+static at_real s_gF[NMPC_NV], s_lbF[NMPC_NV], s_ubF[NMPC_NV], s_vF[NMPC_NV];
+static at_real s_lbAF[NMPC_NROW1], s_ubAF[NMPC_NROW1], s_xW[NMPC_NV];
+static at_real s_lam[2 * NMPC_NV + 2 * NMPC_NROW1], s_grad[NMPC_NV];
 /* feedback */
 static at_real s_g[NMPC_NV], s_lbA[NMPC_NROW1], s_ubA[NMPC_NROW1], s_v[NMPC_NV];
 static at_real s_work[AQP_WORK_SIZE(NMPC_NV, 0, NMPC_NROW1)];
@@ -68,22 +79,18 @@ static void cost_rows(const at_real *R, const at_real *rr, const at_real *G, int
         }
         Mi[CC] += rr[i];
     }
-    for (a = NMPC_NX; a < w; ++a) {
-        const int ia = a - NMPC_NX;
-        for (b = 0; b < NMPC_NX; ++b) {
-            at_real acc = AT_LIT(0.0);
-            for (i = 0; i < NMPC_NR; ++i) acc += s_M[i * NCOL + a] * s_M[i * NCOL + b];
-            s_QUX[ia * NMPC_NX + b] += acc;
-        }
-        for (b = NMPC_NX; b <= a; ++b) {
-            at_real acc = AT_LIT(0.0);
-            for (i = 0; i < NMPC_NR; ++i) acc += s_M[i * NCOL + a] * s_M[i * NCOL + b];
-            s_QUU[ia * NU_T + (b - NMPC_NX)] += acc;
-        }
-        {
-            at_real acc = AT_LIT(0.0);
-            for (i = 0; i < NMPC_NR; ++i) acc += s_M[i * NCOL + a] * s_M[i * NCOL + CC];
-            s_QUc[ia] += acc;
+    /* Q_U* += M' M, as rank-1 updates over the rows of M (contiguous inner loops) */
+    for (i = 0; i < NMPC_NR; ++i) {
+        const at_real *Mi = s_M + i * NCOL;
+        for (a = NMPC_NX; a < w; ++a) {
+            const int ia = a - NMPC_NX;
+            const at_real ma = Mi[a];
+            at_real *qx = s_QUX + ia * NMPC_NX;
+            at_real *qu = s_H + ia * NMPC_NV;
+            if (ma == AT_LIT(0.0)) continue;
+            for (b = 0; b < NMPC_NX; ++b) qx[b] += ma * Mi[b];
+            for (b = 0; b <= ia; ++b) qu[b] += ma * Mi[NMPC_NX + b];
+            s_QUc[ia] += ma * Mi[CC];
         }
     }
 }
@@ -122,7 +129,6 @@ int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
     int k, i, j, col, cur = 0, ok = 1;
     memset(s_G[0], 0, sizeof s_G[0]);
     for (i = 0; i < NMPC_NX; ++i) s_G[0][i * NCOL + i] = AT_LIT(1.0);
-    memset(s_QUU, 0, sizeof s_QUU);
     memset(s_QUX, 0, sizeof s_QUX);
     memset(s_QUc, 0, sizeof s_QUc);
     memset(s_H, 0, sizeof s_H);
@@ -155,7 +161,7 @@ int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
                 at_real acc = AT_LIT(0.0);
                 int l;
                 for (l = 0; l < NMPC_NU; ++l) acc += Ru[l + i * NMPC_NU] * Ru[l + j * NMPC_NU];
-                s_H[(k * NMPC_NU + i) * NMPC_NV + k * NMPC_NU + j] = AT_LIT(2.0) * acc;
+                s_RtR[k][i * NMPC_NU + j] = AT_LIT(2.0) * acc;
             }
             for (j = 0; j < NMPC_NU; ++j) acc2 += Ru[j + i * NMPC_NU] * ru[j];
             s_g0[k * NMPC_NU + i] = AT_LIT(2.0) * acc2;
@@ -211,19 +217,26 @@ int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
                 s_ub0[ri] = nmpc_row_up[full] - lval;
             }
         }
-        if (k + 1 == NMPC_N) cost_rows(Rex, re, Gn, w + NMPC_NU);
-        ok &= finite_n(Gn, NMPC_NX * NCOL);
+        if (k + 1 == NMPC_N) {
+            cost_rows(Rex, re, Gn, w + NMPC_NU);
+            ok &= finite_n(Gn, NMPC_NX * NCOL);   /* G_N: the recursion of finite A, B, d */
+        }
     }
-    /* H_U = 2 Q_UU + 2 blkdiag(Ru'Ru), g_U = 2 Q_Uc + 2 Ru'ru, G_U = 2 Q_UX */
+    /* H_U = 2 Q_UU + 2 blkdiag(Ru'Ru), g_U = 2 Q_Uc + 2 Ru'ru, G_U = 2 Q_UX (Q_UU is in the
+     * lower triangle of s_H) */
     for (i = 0; i < NU_T; ++i) {
         for (j = 0; j <= i; ++j) {
-            const at_real q2 = AT_LIT(2.0) * s_QUU[i * NU_T + j];
-            s_H[i * NMPC_NV + j] += q2;
-            if (j != i) s_H[j * NMPC_NV + i] += q2;
+            const at_real q2 = AT_LIT(2.0) * s_H[i * NMPC_NV + j];
+            s_H[i * NMPC_NV + j] = q2;
+            if (j != i) s_H[j * NMPC_NV + i] = q2;
         }
         s_g0[i] += AT_LIT(2.0) * s_QUc[i];
         for (j = 0; j < NMPC_NX; ++j) s_Gx[i * NMPC_NX + j] = AT_LIT(2.0) * s_QUX[i * NMPC_NX + j];
     }
+    for (k = 0; k < NMPC_N; ++k)
+        for (i = 0; i < NMPC_NU; ++i)
+            for (j = 0; j < NMPC_NU; ++j)
+                s_H[(k * NMPC_NU + i) * NMPC_NV + k * NMPC_NU + j] += s_RtR[k][i * NMPC_NU + j];
     for (i = NU_T; i < NMPC_NV; ++i) {
         s_H[i * NMPC_NV + i] = AT_LIT(2.0) * NMPC_EPS;
         s_g0[i] = NMPC_RHO;
@@ -232,7 +245,157 @@ int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
     }
     ok &= finite_n(s_H, NMPC_NV * NMPC_NV) & finite_n(s_g0, NMPC_NV) &
           finite_n(s_L, NMPC_NROW * NMPC_NV);
+    /* the QP's Hessian and the working-set guess are known now: factor in the preparation */
+    s_nfree = 0;
+    for (i = 0; i < NMPC_NV; ++i) {
+        const at_real tb = AT_LIT(1e-12) * (AT_LIT(1.0) + AT_FABS(i < NU_T ?
+                                            nmpc_u_up[i % NMPC_NU] : AT_LIT(0.0)));
+        s_fix[i] = 0;
+        if (i < NU_T && s_lbv[i] >= -tb && s_lbv[i] < s_ubv[i]) s_fix[i] = 1;
+        else if (i < NU_T && s_ubv[i] <= tb && s_lbv[i] < s_ubv[i]) s_fix[i] = 2;
+        if (s_fix[i] == 0) s_free[s_nfree++] = i;
+    }
+    s_full_factored = 0;
+    if (!ok) {
+        s_factor = AQP_NONFINITE_INPUT;
+    } else if (s_nfree == NMPC_NV || s_nfree == 0) {
+        s_nfree = NMPC_NV;
+        for (i = 0; i < NMPC_NV; ++i) s_fix[i] = 0;
+        s_factor = aqp_factor(s_H, NMPC_NV, s_work);
+        s_full_factored = 1;
+    } else {
+        for (i = 0; i < s_nfree; ++i)
+            for (j = 0; j < s_nfree; ++j)
+                s_HF[i * s_nfree + j] = s_H[s_free[i] * NMPC_NV + s_free[j]];
+        for (i = 0; i < NMPC_NROW; ++i)
+            for (j = 0; j < s_nfree; ++j) s_LF[i * s_nfree + j] = s_L[i * NMPC_NV + s_free[j]];
+        s_factor = aqp_factor(s_HF, s_nfree, s_work);
+    }
     return ok ? 0 : NMPC_NONFINITE;
+}
+
+/* reduced QPs of the working-set guess s_fix (module comment in nmpc_feedback); s_HF / s_LF
+ * hold the reduced matrices, factored already when prefactored; returns the aqp status (0:
+ * the full QP's solution is in s_v) and adds the iterations to *iters */
+static int reduced_rounds(const aqp_settings *set, int prefactored, int *iters)
+{
+    int i, j, status = -1;
+    int round;
+    for (round = 0; round < NMPC_GUESS_ROUNDS && status != AQP_OK; ++round) {
+        aqp_problem PF;
+        aqp_settings sf = *set;
+        aqp_info fi;
+        int a, released = 0;
+        at_real gmax = AT_LIT(0.0), tol;
+        if ((round > 0 || !prefactored) && aqp_factor(s_HF, s_nfree, s_work) != AQP_OK)
+            break;
+        for (i = 0; i < NMPC_NV; ++i)
+            s_xW[i] = s_fix[i] == 1 ? s_lbv[i] : (s_fix[i] == 2 ? s_ubv[i] : AT_LIT(0.0));
+        for (a = 0; a < s_nfree; ++a) {
+            const int fa = s_free[a];
+            at_real acc = s_g[fa];
+            for (j = 0; j < NMPC_NV; ++j)
+                if (s_fix[j] != 0) acc += s_H[fa * NMPC_NV + j] * s_xW[j];
+            s_gF[a] = acc;
+            s_lbF[a] = s_lbv[fa];
+            s_ubF[a] = s_ubv[fa];
+        }
+        for (i = 0; i < NMPC_NROW; ++i) {
+            at_real acc = AT_LIT(0.0);
+            for (j = 0; j < NMPC_NV; ++j)
+                if (s_fix[j] != 0) acc += s_L[i * NMPC_NV + j] * s_xW[j];
+            s_lbAF[i] = s_lbA[i] - acc;
+            s_ubAF[i] = s_ubA[i] - acc;
+        }
+        PF.n = s_nfree;
+        PF.meq = 0;
+        PF.m = NMPC_NROW;
+        PF.H = s_HF;
+        PF.g = s_gF;
+        PF.Aeq = 0;
+        PF.beq = 0;
+        PF.lbx = s_lbF;
+        PF.ubx = s_ubF;
+        PF.A = NMPC_NROW > 0 ? s_LF : 0;
+        PF.lbA = NMPC_NROW > 0 ? s_lbAF : 0;
+        PF.ubA = NMPC_NROW > 0 ? s_ubAF : 0;
+        sf.lam = s_lam;
+        if (aqp_solve(&PF, &sf, s_vF, s_work, s_iwork, &fi) != AQP_OK) {
+            *iters += fi.iterations;
+            break;
+        }
+        *iters += fi.iterations;
+        /* KKT of the full QP: multipliers of the fixed bounds must be >= 0 */
+        for (i = 0; i < NMPC_NV; ++i) s_v[i] = s_xW[i];
+        for (a = 0; a < s_nfree; ++a) s_v[s_free[a]] = s_vF[a];
+        for (i = 0; i < NMPC_NV; ++i) {
+            at_real acc = s_g[i];
+            for (j = 0; j < NMPC_NV; ++j) acc += s_H[i * NMPC_NV + j] * s_v[j];
+            s_grad[i] = acc;
+            gmax = amax(gmax, AT_FABS(acc));
+        }
+        for (i = 0; i < NMPC_NROW; ++i) {
+            const at_real y = s_lam[2 * s_nfree + i] - s_lam[2 * s_nfree + NMPC_NROW + i];
+            if (y == AT_LIT(0.0)) continue;
+            for (j = 0; j < NMPC_NV; ++j) s_grad[j] -= y * s_L[i * NMPC_NV + j];
+        }
+        tol = AT_LIT(1e-9) * (AT_LIT(1.0) + gmax);
+        for (j = 0; j < NMPC_NV; ++j) {
+            if ((s_fix[j] == 1 && s_grad[j] < -tol) || (s_fix[j] == 2 && s_grad[j] > tol)) {
+                s_fix[j] = 0;
+                released += 1;
+            }
+        }
+        if (released == 0) {
+            status = AQP_OK;
+            break;
+        }
+        /* free inputs the reduced QP put on a bound join the fixed set of the next round */
+        for (a = 0; a < s_nfree; ++a) {
+            const int fa = s_free[a];
+            if (fa >= NU_T || !(s_lbv[fa] < s_ubv[fa])) continue;
+            if (s_vF[a] <= s_lbv[fa]) s_fix[fa] = 1;
+            else if (s_vF[a] >= s_ubv[fa]) s_fix[fa] = 2;
+        }
+        /* rebuild the free set and its reduced matrices for the next round */
+        s_nfree = 0;
+        for (i = 0; i < NMPC_NV; ++i)
+            if (s_fix[i] == 0) s_free[s_nfree++] = i;
+        for (i = 0; i < s_nfree; ++i)
+            for (j = 0; j < s_nfree; ++j)
+                s_HF[i * s_nfree + j] = s_H[s_free[i] * NMPC_NV + s_free[j]];
+        for (i = 0; i < NMPC_NROW; ++i)
+            for (j = 0; j < s_nfree; ++j)
+                s_LF[i * s_nfree + j] = s_L[i * NMPC_NV + s_free[j]];
+    }
+    return status;
+}
+
+/* fix the bounds the unconstrained minimum violates (a cold start's guess) */
+static int guess_from_unconstrained(void)
+{
+    int i, k, nfix = 0;
+    const at_real *L = s_work + 2 * (size_t)NMPC_NV * (size_t)NMPC_NV;
+    at_real y[NMPC_NV], x[NMPC_NV];
+    for (i = 0; i < NMPC_NV; ++i) {
+        at_real v = -s_g[i];
+        for (k = 0; k < i; ++k) v -= L[i * NMPC_NV + k] * y[k];
+        y[i] = v / L[i * NMPC_NV + i];
+    }
+    for (i = NMPC_NV - 1; i >= 0; --i) {
+        at_real v = y[i];
+        for (k = i + 1; k < NMPC_NV; ++k) v -= L[k * NMPC_NV + i] * x[k];
+        x[i] = v / L[i * NMPC_NV + i];
+    }
+    s_nfree = 0;
+    for (i = 0; i < NMPC_NV; ++i) {
+        s_fix[i] = 0;
+        if (i < NU_T && x[i] < s_lbv[i]) s_fix[i] = 1;
+        else if (i < NU_T && x[i] > s_ubv[i]) s_fix[i] = 2;
+        if (s_fix[i] == 0) s_free[s_nfree++] = i;
+        else nfix += 1;
+    }
+    return nfix;
 }
 
 int nmpc_feedback(const at_real dx0[NMPC_NX], at_real *dX, at_real *dU, at_real *s,
@@ -267,7 +430,40 @@ int nmpc_feedback(const at_real dx0[NMPC_NX], at_real *dX, at_real *dU, at_real 
     P.lbA = NMPC_NROW > 0 ? s_lbA : 0;
     P.ubA = NMPC_NROW > 0 ? s_ubA : 0;
     set.max_iter = NMPC_QP_MAX_ITER;
-    status = aqp_solve(&P, &set, s_v, s_work, s_iwork, &info);
+    set.factored = 1;
+    status = -1;
+    info.iterations = 0;
+    if (s_factor == AQP_OK) {
+        int pre = 1, tried = 0;
+        if (s_full_factored && guess_from_unconstrained() > 0 && s_nfree > 0) {
+            for (i = 0; i < s_nfree; ++i)
+                for (j = 0; j < s_nfree; ++j)
+                    s_HF[i * s_nfree + j] = s_H[s_free[i] * NMPC_NV + s_free[j]];
+            for (i = 0; i < NMPC_NROW; ++i)
+                for (j = 0; j < s_nfree; ++j)
+                    s_LF[i * s_nfree + j] = s_L[i * NMPC_NV + s_free[j]];
+            s_full_factored = 0;
+            pre = 0;
+        }
+        if (!s_full_factored) {
+            tried = 1;
+            status = reduced_rounds(&set, pre, &info.iterations);
+        }
+        if (status != AQP_OK && tried) {   /* wrong guess: the full QP (factor it now) */
+            s_factor = aqp_factor(s_H, NMPC_NV, s_work);
+            s_full_factored = 1;
+        }
+    }
+    if (status != AQP_OK) {
+        if (s_factor != AQP_OK) {      /* H not positive definite: no QP solve */
+            for (i = 0; i < NMPC_NV; ++i) s_v[i] = AT_LIT(0.0);
+            status = s_factor;
+        } else {
+            const int it0 = info.iterations;
+            status = aqp_solve(&P, &set, s_v, s_work, s_iwork, &info);
+            info.iterations += it0;
+        }
+    }
     if (qp_iterations != 0) *qp_iterations = info.iterations;
     /* dX_0 = dx0, dX_{k+1} = A_k dX_k + B_k du_k + d_k  (= G_{k+1} zeta) */
     for (i = 0; i < NMPC_NX; ++i) dX[i] = dx0[i];
