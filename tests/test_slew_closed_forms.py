@@ -111,3 +111,21 @@ def test_refinement_plan_puts_a_node_on_the_switch_and_keeps_old_nodes():
     # once the switch is on a node, there is nothing left to refine
     U2 = np.where(np.arange(N) < 5, 1.0, -1.0)[:, None]
     assert plan_refinement(U2, frac, np.array([-1.0]), np.array([1.0])).unresolved == 0
+
+
+def test_minimum_energy_3d_extrapolation_converges_with_the_grid():
+    """The shipped three-axis minimum-energy slew has no closed form: its reported
+    (extrapolated) objective at the default N = 100 must agree with the one at N = 300 to 1e-6,
+    while the discrete objectives differ by 1e-4 (order 2 confirmed on each grid)."""
+    import dataclasses
+    from pathlib import Path
+
+    from attopt.problem.loader import load_problem
+    p = load_problem(Path(__file__).resolve().parents[1] / "problems" / "min_energy_smallsat.yaml")
+    s100 = solve(p)
+    s300 = solve(dataclasses.replace(p, solver=dataclasses.replace(p.solver, intervals=300)))
+    d100, d300 = s100.stats["discretisation"], s300.stats["discretisation"]
+    assert d100["extrapolated"] and d300["extrapolated"]
+    assert abs(d100["observed_order"] - 2) < 0.05 and abs(d300["observed_order"] - 2) < 0.05
+    assert d100["objective_discrete"] / d300["objective_discrete"] - 1 > 5e-5
+    assert s100.objective == pytest.approx(s300.objective, rel=1e-6)

@@ -109,9 +109,11 @@ def test_minimum_energy_closed_form_and_convergence(method):
     # ... and the reported objective, extrapolated from N and N/2, is the continuous optimum
     assert s100.objective == pytest.approx(exact, rel=1e-6)
     assert s50.objective == pytest.approx(exact, rel=1e-6)
-    # the error estimate is the actual error of the discrete objective (to 5 %)
-    assert s100.stats["discretisation"]["error_estimate"] == pytest.approx(e100 - exact,
-                                                                          rel=0.05)
+    # the error estimate of the discrete objective is its actual error (to 5 %); that of the
+    # reported objective bounds its actual error
+    d = s100.stats["discretisation"]
+    assert d["discrete_error_estimate"] == pytest.approx(e100 - exact, rel=0.05)
+    assert abs(s100.objective - exact) <= d["error_estimate"] < 1e-5 * exact
 
 
 def test_shooting_and_collocation_agree():

@@ -548,7 +548,8 @@ def _energy_extrapolation(ctx, T, X, U, f):
     :data:`ENERGY_ORDER` (within 0.5) before ``E* = E_N + (E_N - E_{N/2}) / (2^p - 1)`` is
     used. A non-smooth optimum (e.g. bang-off-bang propellant, order ~1, erratic) is not
     extrapolated; its error estimate is then ``|E_N - E_{N/2}|``. Returns the objective to
-    report; the figures go to ``ctx.energy``."""
+    report; the figures go to ``ctx.energy`` (``error_estimate`` always refers to the reported
+    objective, ``discrete_error_estimate`` to the discrete ``E_N``)."""
     N = len(U)
     levels = [(N, float(f))]
     Nc, fc = getattr(ctx, "coarse", (N, f))
@@ -576,11 +577,18 @@ def _energy_extrapolation(ctx, T, X, U, f):
         return f
     if p is not None and abs(p - ENERGY_ORDER) <= 0.5:
         ext = f + (f - half) / (2.0 ** ENERGY_ORDER - 1.0)
+        # the same extrapolation from the two coarser levels is less accurate: its distance
+        # to ``ext`` bounds the error left in ``ext`` (conservatively)
+        (n3, f3), (n2, f2) = levels[0], levels[1]
+        ext2 = f2 + (f2 - f3) / ((n2 / n3) ** ENERGY_ORDER - 1.0)
         info.update(extrapolated=True, objective_extrapolated=float(ext),
-                    error_estimate=float(f - ext),
+                    error_estimate=float(abs(ext - ext2)),
+                    discrete_error_estimate=float(f - ext),
                     method=f"Richardson extrapolation of N={N} and N={N // 2} at order "
-                           f"{ENERGY_ORDER:g} (observed {p:.3f}); the error estimate is that "
-                           f"of the discrete N={N} objective")
+                           f"{ENERGY_ORDER:g} (observed {p:.3f}); error_estimate bounds the "
+                           f"reported (extrapolated) objective by its distance to the "
+                           f"extrapolation of N={n2} and N={n3}; discrete_error_estimate is "
+                           f"the error of the discrete N={N} objective")
         ctx.energy = info
         return float(ext)
     info.update(error_estimate=float(abs(f - half)),
