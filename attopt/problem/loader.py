@@ -30,7 +30,7 @@ from attopt.problem.yaml_io import read_yaml
 from attopt.schema_base import NUMBER_ERROR, excerpt
 
 __all__ = ["load_problem", "problem_from_dict", "QUATERNION_TOLERANCE", "format_validation_error",
-           "validate_file_model", "yaml_field"]
+           "validate_file_model", "yaml_field", "relocated"]
 
 QUATERNION_TOLERANCE = 1e-3
 """A YAML quaternion whose norm is within this of 1 is normalised; a larger error is refused."""
@@ -250,6 +250,18 @@ def _join(parts) -> str:
     return _loc_to_path(tuple(parts))
 
 
+MAX_MESSAGE = 200
+"""Longest message text of a file error (the value excerpts of spec errors are clipped)."""
+
+
+def relocated(err: SpecError, data, source: str) -> SpecError:
+    """``err`` raised while building specs from the document ``data``, re-addressed for the
+    user: its field mapped to the YAML key (:func:`yaml_field`), the file named, and its message
+    clipped to :data:`MAX_MESSAGE` characters (spec errors may quote whole arrays)."""
+    return type(err)(_clip(" ".join(err.message.split()), MAX_MESSAGE),
+                     field=yaml_field(err.field, data), source=source)
+
+
 def yaml_field(field: str | None, data) -> str | None:
     """The YAML path the user wrote for an internal spec ``field`` (dotted, e.g.
     ``environment.i_rad`` -> ``environment.orbit.inclination_deg``); ``data`` is the parsed
@@ -418,7 +430,7 @@ def problem_from_dict(data, source: str = "<dict>") -> SlewProblem:
         problem.plant()  # actuator/boundary consistency is checked when the plant is built
         return problem
     except SpecError as err:
-        raise type(err)(err.message, field=yaml_field(err.field, data), source=source) from None
+        raise relocated(err, data, source) from None
 
 
 def load_problem(path) -> SlewProblem:

@@ -43,7 +43,7 @@ from attopt.environment.orbit import KeplerOrbit
 from attopt.environment.snapshot import Environment
 from attopt.errors import SpecError
 from attopt.estimation.mekf import MEKFConfig
-from attopt.problem.loader import validate_file_model, yaml_field
+from attopt.problem.loader import relocated, validate_file_model
 from attopt.problem.yaml_io import read_yaml
 from attopt.scenario import schema as S
 from attopt.sensors.base import Mounting
@@ -172,7 +172,7 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
     try:
         return _build(m, source)
     except SpecError as err:
-        raise type(err)(err.message, field=yaml_field(err.field, data), source=source) from None
+        raise relocated(err, data, source) from None
 
 
 def build_environment(o: S.OrbitModel) -> Environment:
@@ -390,7 +390,7 @@ def any_scenario_from_dict(data, source: str = "<dict>"):
         from attopt.simulation.build import build_simulation
         return build_simulation(m, data, source)
     except SpecError as err:
-        raise type(err)(err.message, field=yaml_field(err.field, data), source=source) from None
+        raise relocated(err, data, source) from None
 
 
 def load_any_scenario(path):
