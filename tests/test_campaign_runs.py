@@ -204,7 +204,8 @@ def test_requirements_with_confidence_bounds(tmp_path):
         {"figure": "eigenaxis_time_s", "max": 100.0, "percentile": 90, "confidence": 0.9},
         {"figure": "eigenaxis_time_s", "max": 100.0, "percentile": 99.73, "confidence": 0.9},
         {"name": "fast", "figure": "eigenaxis_time_s", "max": 5.0, "percentile": 50,
-         "method": "wilson"}]))
+         "method": "wilson"},
+        {"figure": "eigenaxis_time_s", "min": 4.0, "percentile": 80}]))
     res = execute(camp, tmp_path / "out", workers=1, progress=False)
     r = res.requirement_checks()
     assert r[0]["passed"] and r[0]["n_satisfied"] == 40
@@ -215,6 +216,13 @@ def test_requirements_with_confidence_bounds(tmp_path):
     assert r[2]["probability_lower_bound"] == pytest.approx(wilson(k, 40, 0.9)[0])
     assert r[2]["passed"] == (wilson(k, 40, 0.9)[0] >= 0.5)
     assert not res.passed
+    # percentile bounds sit on the safe side of the sample percentile; the min requirement
+    # concerns the 20th percentile
+    t = np.sort(res.table().eigenaxis_time_s.to_numpy())
+    assert r[0]["percentile_confidence_bound"] >= r[0]["sample_percentile"]
+    assert r[3]["sample_percentile"] == np.percentile(t, 20, method="lower")
+    assert r[3]["percentile_confidence_bound"] <= r[3]["sample_percentile"]
+    assert r[3]["percentile_confidence_bound"] == -percentile_upper_bound(-t, 80, 0.9)
 
 
 def test_clopper_pearson_against_the_binomial_tail():

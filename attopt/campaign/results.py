@@ -169,7 +169,7 @@ class CampaignResult:
             else:
                 pct = _finite(np.percentile(x, 100 - q.percentile, method="lower")) if x.size \
                     else None
-                pct_bound = stats.percentile_lower_bound(x, q.percentile, q.confidence)
+                pct_bound = stats.percentile_lower_bound(x, 100 - q.percentile, q.confidence)
             pct_bound = _finite(pct_bound)
             passed = bool(n > 0 and lower >= p)
             need = stats.runs_needed(p, q.confidence)
