@@ -1,0 +1,206 @@
+"""Closed-loop simulation speed: simulated seconds per wall second (issue 8 item 7).
+
+Case: the B2 spacecraft (J = [[10, 0.2, -0.1], [0.2, 12, 0.15], [-0.1, 0.15, 8]] kg m^2) with
+the B2 wheel pyramid (Js = 0.01 kg m^2, |tau| <= 0.1 N m, |h| <= 2 N m s), a 60 deg slew about
+[1, 1, 1] then an inertial hold, perfect navigation, for one orbit (5700 s; --duration to
+shorten). Truth: RK4 at 0.02 s on both sides.
+
+* attopt PD, Python loop: ClosedLoop + mrpFeedback (10 Hz) + pseudo-inverse allocation +
+  wheel hardware limits;
+* attopt PD, compiled: the same loop as one CasADi function per period folded with mapaccum
+  (attopt.simulation.compiled.CompiledPDLoop; equal to the Python loop to 1e-11);
+* attopt NMPC-RTI at 2 Hz (N = 20, dt = 0.5 s, DAQP), loop at 2 Hz with 25 RK4 sub-steps;
+* Basilisk: spacecraft + reactionWheelStateEffector (RK4 0.02 s) + simpleNav + inertial3D +
+  attTrackingError + mrpFeedback + rwMotorTorque at 10 Hz (the cross-checked configuration of
+  tests/test_crosscheck_basilisk_loop.py), skipped if Basilisk is not installed.
+
+Targets: PD at least 2x Basilisk's speed; NMPC-RTI at least 100x faster than real time.
+Run:  python benchmarks/bench_simulate.py [--duration 5700] [--repeat 3]
+Timing: time.perf_counter around each whole run (set-up excluded); median and best of the
+repeats. The machine may be shared: figures are then pessimistic.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+import warnings
+
+import numpy as np
+
+from attopt.actuators.wheels import WheelArraySpec, wheel_part
+from attopt.dynamics.plant import assemble_plant
+from attopt.dynamics.quaternion import quat_from_axis_angle
+from attopt.dynamics.rigid_body import RigidBodySpec
+from attopt.simulation.compiled import CompiledPDLoop
+from attopt.simulation.controllers import HoldGuidance, MRPFeedback
+from attopt.simulation.hardware import ActuatorHardware
+from attopt.simulation.loop import ClosedLoop, TorqueAllocation
+from attopt.simulation.navigation import TruthNavigation
+
+J = np.array([[10.0, 0.2, -0.1], [0.2, 12.0, 0.15], [-0.1, 0.15, 8.0]])
+_a = 1 / np.sqrt(3)
+A = np.array([[-_a, _a, _a, -_a], [-_a, -_a, _a, _a], [_a, _a, _a, _a]])
+JS, TMAX, HMAX = 0.01, 0.1, 2.0
+K, P = 1.6, 6.0
+Q_T = quat_from_axis_angle(np.ones(3) / np.sqrt(3), np.deg2rad(60.0))
+
+
+def _plant():
+    spec = WheelArraySpec(axes_B=A, spin_inertia_kg_m2=JS, max_torque_Nm=TMAX,
+                          max_momentum_Nms=HMAX)
+    return spec, assemble_plant(RigidBodySpec(J), [wheel_part(spec)])
+
+
+def _hw(plant, spec):
+    b = plant.u_layout.blocks[0]
+    return {"wheels": ActuatorHardware("wheels", "tau_w", spec, np.array(b.lower),
+                                       np.array(b.upper))}
+
+
+def run_pd_python(duration):
+    spec, plant = _plant()
+    x0 = np.r_[0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0.0]
+    g = HoldGuidance(Q_T)
+    c = MRPFeedback(K, P, inertia_B=J, guidance=g, rate_hz=10, wheel_axes_B=A)
+    loop = ClosedLoop(plant, x0, 0.1, controllers=[c], navigation=TruthNavigation(plant),
+                      allocation=TorqueAllocation("pinv", spec), hardware=_hw(plant, spec),
+                      guidance=g, substeps=5, record_every=10)
+    t0 = time.perf_counter()
+    r = loop.run(duration)
+    return time.perf_counter() - t0, float(np.rad2deg(r.err_point_rad[-1]))
+
+
+def run_pd_compiled(duration, _cache={}):
+    spec, plant = _plant()
+    if "f" not in _cache:
+        _cache["f"] = CompiledPDLoop(plant, spec, K, P, Q_T, 0.1, 5, chunk=1000)
+    f = _cache["f"]
+    x0 = np.r_[0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0.0]
+    t0 = time.perf_counter()
+    _, X, _, _ = f.run(x0, int(round(duration / 0.1)))
+    el = time.perf_counter() - t0
+    from attopt.simulation.loop import _angle
+    return el, float(np.rad2deg(_angle(Q_T, X[-1, :4])))
+
+
+def run_nmpc(duration):
+    from attopt.mpc.nmpc import AttitudeReference, NMPC
+    from attopt.mpc.nmpc.b2 import b2_spec
+    from attopt.simulation.nmpc import NMPCController
+    spec, plant = _plant()
+    x0 = np.r_[0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0.0]
+    ctrl = NMPCController(NMPC(plant, b2_spec(), AttitudeReference(Q_T)))
+    loop = ClosedLoop(plant, x0, 0.5, controllers=[ctrl], navigation=TruthNavigation(plant),
+                      hardware=_hw(plant, spec), guidance=HoldGuidance(Q_T), substeps=25,
+                      record_every=2)
+    t0 = time.perf_counter()
+    r = loop.run(duration)
+    return time.perf_counter() - t0, float(np.rad2deg(r.err_point_rad[-1]))
+
+
+def run_basilisk(duration):
+    from Basilisk.architecture import messaging
+    from Basilisk.fswAlgorithms import (attTrackingError, inertial3D, mrpFeedback,
+                                        rwMotorTorque)
+    from Basilisk.simulation import reactionWheelStateEffector, simpleNav, spacecraft
+    from Basilisk.utilities import (SimulationBaseClass, fswSetupRW, macros, simHelpers,
+                                    simIncludeRW)
+
+    from attopt.dynamics.quaternion import mrp_from_quat, mrp_shadow, quat_from_mrp
+    sim = SimulationBaseClass.SimBaseClass()
+    proc = sim.CreateNewProcess("p")
+    proc.addTask(sim.CreateNewTask("dyn", macros.sec2nano(0.02)), 100)
+    proc.addTask(sim.CreateNewTask("fsw", macros.sec2nano(0.1)), 50)
+    sc = spacecraft.Spacecraft()
+    sc.hub.mHub = 100.0
+    sc.hub.r_BcB_B = [[0.0], [0.0], [0.0]]
+    sc.hub.IHubPntBc_B = simHelpers.np2EigenMatrix3d((J + JS * A @ A.T).flatten())
+    sim.AddModelToTask("dyn", sc, 1)
+    fac = simIncludeRW.rwFactory()
+    for i in range(4):
+        fac.create("custom", A[:, i].tolist(), Omega=0.0, Js=JS, Jt=1e-12, Jg=1e-12,
+                   u_max=TMAX, maxMomentum=HMAX, rWB_B=[0.0, 0.0, 0.0],
+                   RWModel=messaging.BalancedWheels)
+    rws = reactionWheelStateEffector.ReactionWheelStateEffector()
+    fac.addToSpacecraft("rws", rws, sc)
+    sim.AddModelToTask("dyn", rws, 2)
+    nav = simpleNav.SimpleNav()
+    nav.scStateInMsg.subscribeTo(sc.scStateOutMsg)
+    sim.AddModelToTask("dyn", nav, 0)
+    ref = inertial3D.inertial3D()
+    ref.sigma_R0N = mrp_shadow(mrp_from_quat(Q_T)).tolist()
+    sim.AddModelToTask("fsw", ref, 10)
+    err = attTrackingError.attTrackingError()
+    err.attNavInMsg.subscribeTo(nav.attOutMsg)
+    err.attRefInMsg.subscribeTo(ref.attRefOutMsg)
+    sim.AddModelToTask("fsw", err, 9)
+    veh = messaging.VehicleConfigMsgPayload()
+    veh.ISCPntB_B = J.flatten().tolist()
+    vmsg = messaging.VehicleConfigMsg().write(veh)
+    fswSetupRW.clearSetup()
+    for i in range(4):
+        fswSetupRW.create(A[:, i].tolist(), JS, TMAX)
+    rmsg = fswSetupRW.writeConfigMessage()
+    ctl = mrpFeedback.mrpFeedback()
+    ctl.K, ctl.P, ctl.Ki, ctl.integralLimit = K, P, -1.0, 1.0
+    ctl.guidInMsg.subscribeTo(err.attGuidOutMsg)
+    ctl.vehConfigInMsg.subscribeTo(vmsg)
+    ctl.rwParamsInMsg.subscribeTo(rmsg)
+    ctl.rwSpeedsInMsg.subscribeTo(rws.rwSpeedOutMsg)
+    sim.AddModelToTask("fsw", ctl, 8)
+    mot = rwMotorTorque.rwMotorTorque()
+    mot.controlAxes_B = [1, 0, 0, 0, 1, 0, 0, 0, 1]
+    mot.vehControlInMsg.subscribeTo(ctl.cmdTorqueOutMsg)
+    mot.rwParamsInMsg.subscribeTo(rmsg)
+    sim.AddModelToTask("fsw", mot, 7)
+    rws.rwMotorCmdInMsg.subscribeTo(mot.rwMotorTorqueOutMsg)
+    rec = sc.scStateOutMsg.recorder(macros.sec2nano(1.0))
+    sim.AddModelToTask("dyn", rec)
+    sim.InitializeSimulation()
+    sim.ConfigureStopTime(macros.sec2nano(duration))
+    t0 = time.perf_counter()
+    sim.ExecuteSimulation()
+    el = time.perf_counter() - t0
+    from attopt.simulation.loop import _angle
+    return el, float(np.rad2deg(_angle(Q_T, quat_from_mrp(np.array(rec.sigma_BN)[-1]))))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=5700.0, help="simulated seconds")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    warnings.simplefilter("ignore")
+    print(f"closed-loop speed, {args.duration:g} s simulated, {args.repeat} repeats; "
+          f"{platform.processor() or platform.machine()}, {os.cpu_count()} cpu, "
+          f"load {os.getloadavg()[0]:.1f}")
+    cases = [("attopt PD (10 Hz), Python loop", run_pd_python),
+             ("attopt PD (10 Hz), compiled fold", run_pd_compiled),
+             ("attopt NMPC-RTI (2 Hz)", run_nmpc)]
+    try:
+        import Basilisk  # noqa: F401
+        cases.append(("Basilisk mrpFeedback + rwMotorTorque (10 Hz)", run_basilisk))
+    except ImportError:
+        print("Basilisk not installed: its row is skipped")
+    rows = {}
+    for name, fn in cases:
+        times = []
+        for _ in range(args.repeat):
+            el, final = fn(args.duration)
+            times.append(el)
+        med = float(np.median(times))
+        rows[name] = med
+        print(f"  {name:48s} median {med:8.3f} s  best {min(times):8.3f} s  -> "
+              f"{args.duration / med:9.1f} x real time   (final error {final:.2e} deg)")
+    b = rows.get("Basilisk mrpFeedback + rwMotorTorque (10 Hz)")
+    if b:
+        for name in ("attopt PD (10 Hz), Python loop", "attopt PD (10 Hz), compiled fold"):
+            print(f"  {name}: {b / rows[name]:.2f} x Basilisk's speed (target >= 2)")
+    n = rows["attopt NMPC-RTI (2 Hz)"]
+    print(f"  NMPC-RTI: {args.duration / n:.1f} x real time (target >= 100)")
+
+
+if __name__ == "__main__":
+    main()
