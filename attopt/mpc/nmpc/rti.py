@@ -52,13 +52,18 @@ Apply ``u = clip(ubar_0 + du_0, u_lo, u_up)``. The full step updates the iterate
 
 **Shift / warm start** for the next step: ``xbar'_k = x_{k+1}`` (k = 0..N-1), ``xbar'_N =
 x_N``; ``ubar'_k = u_{k+1}`` (k = 0..N-2), ``ubar'_{N-1} = u_{N-1}``; parameters re-sampled at
-``t0 + dt``. First step: ``xbar_k = x0``, ``ubar_k = u_ref(t_k)``.
+``t0 + dt``. First step (and after ``reset``): ``xbar_k = x0`` (k = 0..N), ``ubar_k =
+clip(u_ref(t0 + k dt), u_lo, u_up)``. After a fallback step (:mod:`.controller`): with the
+shifted plan, ``xbar``/``ubar`` are that plan shifted once more; with the safe law ``u_s``,
+``xbar_k = x0`` and ``ubar_k = u_s``. If the feedback time differs from the prepared time, the
+plan is shifted to the nearest node and the preparation redone before the QP.
 
 **KKT residual** reported: ``max(|H_U dU|_inf, max_k |d_k|_inf, |dx0|_inf, hard violation at
 z)`` (at the linearisation point, with the QP's multipliers the stationarity residual of the
 step variables equals ``-H_U dU``; the slacks ``s`` are absolute variables, not steps); it
-vanishes at a KKT point of the NLP. The Gauss-Newton SQP repeats
-preparation + feedback with the same ``x0`` (no shift) until it is below ``spec.tolerance``.
+vanishes at a KKT point of the NLP. The Gauss-Newton SQP repeats preparation + feedback with
+the same ``x0`` (no shift, full steps) until it, or the step ``max(|dU|_inf, |dX|_inf)``, is
+below ``spec.tolerance`` (at most ``spec.max_iterations`` iterations).
 
 The sparse backends (HPIPM, OSQP) solve the same QP without condensing,
 :mod:`attopt.mpc.nmpc.qp`.
