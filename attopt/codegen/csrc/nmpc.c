@@ -79,19 +79,22 @@ static void cost_rows(const at_real *R, const at_real *rr, const at_real *G, int
         }
         Mi[CC] += rr[i];
     }
-    /* Q_U* += M' M, as rank-1 updates over the rows of M (contiguous inner loops) */
-    for (i = 0; i < NMPC_NR; ++i) {
-        const at_real *Mi = s_M + i * NCOL;
-        for (a = NMPC_NX; a < w; ++a) {
-            const int ia = a - NMPC_NX;
+    /* Q_U* += M' M, row a of Q at a time (it stays in cache) as a sum of the NR scaled rows
+     * of M (contiguous inner loops) */
+    for (a = NMPC_NX; a < w; ++a) {
+        const int ia = a - NMPC_NX;
+        at_real *qx = s_QUX + ia * NMPC_NX;
+        at_real *qu = s_H + ia * NMPC_NV;
+        at_real qc = AT_LIT(0.0);
+        for (i = 0; i < NMPC_NR; ++i) {
+            const at_real *Mi = s_M + i * NCOL;
             const at_real ma = Mi[a];
-            at_real *qx = s_QUX + ia * NMPC_NX;
-            at_real *qu = s_H + ia * NMPC_NV;
             if (ma == AT_LIT(0.0)) continue;
             for (b = 0; b < NMPC_NX; ++b) qx[b] += ma * Mi[b];
             for (b = 0; b <= ia; ++b) qu[b] += ma * Mi[NMPC_NX + b];
-            s_QUc[ia] += ma * Mi[CC];
+            qc += ma * Mi[CC];
         }
+        s_QUc[ia] += qc;
     }
 }
 
