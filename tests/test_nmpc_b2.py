@@ -169,7 +169,7 @@ def test_screened_rows_are_added_back_when_violated(monkeypatch):
     from attopt.actuators.wheels import WheelArraySpec, wheel_part
     from attopt.dynamics.plant import assemble_plant
     from attopt.dynamics.rigid_body import RigidBodySpec
-    wheels = WheelArraySpec(axes_B=B2_AXES, spin_inertia_kgm2=0.01, max_torque_Nm=0.1,
+    wheels = WheelArraySpec(axes_B=B2_AXES, spin_inertia_kg_m2=0.01, max_torque_Nm=0.1,
                             max_momentum_Nms=0.25)
     plant = assemble_plant(RigidBodySpec(B2_INERTIA), [wheel_part(wheels)])
     spec = dataclasses.replace(b2_spec(), horizon_intervals=10)
