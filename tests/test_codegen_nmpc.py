@@ -129,3 +129,20 @@ def test_nonfinite_model_falls_back_like_python(b2):
     assert info["status"] == "nonfinite" and info["fallback"] == "safe_law"
     np.testing.assert_allclose(u, r.u, atol=1e-12)
     assert np.all(np.abs(u) <= 0.1)
+
+
+def test_float_build_b2_loop_within_stated_tolerance(b2):
+    """The single-precision build of the C preparation/feedback flies B2 within 1e-5 N m of the
+    double controller (seen: 7e-7) and ends on target."""
+    from attopt.codegen.nmpc_backend import CEngine
+    from attopt.mpc.nmpc.formulation import build_formulation
+    plant, truth = b2
+    spec, ref = b2_spec(), AttitudeReference(b2_target())
+    py = NMPC(plant, spec, ref)
+    fl = NMPC(plant, spec, ref, backend=CEngine(build_formulation(plant, spec), spec,
+                                                 float32=True))
+    U, X = _loop([lambda t, x: py.step(t, x).u, lambda t, x: fl.step(t, x).u], truth,
+                 B2_STEPS, np.r_[0, 0, 0, 1.0, np.zeros(7)])
+    assert np.max(np.abs(U[1] - U[0])) <= 1e-5
+    assert fl.n_fallbacks == 0
+    assert 2 * np.degrees(np.arccos(min(1.0, abs(X[1, -1, :4] @ b2_target())))) < 1e-3
