@@ -108,10 +108,9 @@ class DenseEngine:
         self._sense = None
 
     def prepare(self, Xbar, Ubar, P):
-        data = self.condenser.condense(Xbar, Ubar, P)
-        if not (np.all(np.isfinite(data.H)) and np.all(np.isfinite(data.G))
-                and np.all(np.isfinite(data.L)) and np.all(np.isfinite(data.g0))):
-            raise NonFiniteError("the model produced non-finite values in the preparation")
+        data = self.condenser.condense(Xbar, Ubar, P)  # NonFiniteError on NaN/Inf linearisations
+        if not (np.isfinite(data.H).all() and np.isfinite(data.g0).all()):  # overflow
+            raise NonFiniteError("the condensed QP is not finite")
         if self.backend is QPBackend.DAQP:
             self._load(data, self._screen(data))
         return data

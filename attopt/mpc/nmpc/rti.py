@@ -272,6 +272,9 @@ class Condenser:
         """Stacked linearisations as a dict of (N, rows, cols) arrays (names of
         :func:`prepare_function`)."""
         flat = self._packed(Xbar.T, Ubar.T, P.T)[0]
+        if not np.isfinite(flat).all():
+            from attopt.errors import NonFiniteError
+            raise NonFiniteError("the model produced non-finite values in the preparation")
         N = self.form.N
         names = self.prepare.name_out()
         out = {}
