@@ -147,3 +147,21 @@ def test_nadir_pointing_closed_loop_holds():
     x, xs = _fly(ctl, plant, x, 0.0, 60)
     Xr, _ = ref.sample(np.array([30.0]), plant)
     assert np.degrees(quat_angle(quat_error(Xr[0, :4], x[:4]))) < 0.01
+
+
+def test_ground_station_pointing_geometry():
+    """The boresight of the reference attitude points from the spacecraft at a station turning
+    with the Earth (checked against the station position written out here)."""
+    from attopt.environment.orbit import OMEGA_EARTH, R_EARTH, KeplerOrbit
+    orbit = KeplerOrbit.circular(600e3, np.deg2rad(60.0))
+    lat, lon = np.deg2rad(40.0), np.deg2rad(10.0)
+    ref = PointingReference.ground_station(orbit, lat, lon, boresight_B=[0, 0, 1])
+    t = np.array([0.0, 100.0, 200.0])
+    X, _ = ref.sample(t, b2_plant())
+    th = OMEGA_EARTH * t
+    gs = R_EARTH * np.stack([np.cos(lat) * np.cos(lon + th), np.cos(lat) * np.sin(lon + th),
+                             np.full(3, np.sin(lat))], 1)
+    los = gs - orbit.state(t)[0]
+    los /= np.linalg.norm(los, axis=1, keepdims=True)
+    b_N = quat_rotate_to_inertial(X[:, :4], np.array([0, 0, 1.0]))
+    np.testing.assert_allclose(np.sum(b_N * los, 1), 1.0, atol=1e-12)

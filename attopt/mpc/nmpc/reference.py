@@ -178,6 +178,38 @@ class PointingReference:
         return cls(boresight_B, lambda t: -orbit.state(np.asarray(t, float))[0],
                    along_track_B, lambda t: orbit.state(np.asarray(t, float))[1])
 
+    @classmethod
+    def ground_station(cls, orbit, latitude_rad: float, longitude_rad: float, boresight_B,
+                       secondary_B=None, gmst0_rad: float = 0.0,
+                       altitude_m: float = 0.0) -> "PointingReference":
+        """Point the boresight at a ground station (geocentric latitude/longitude, rad, on the
+        spherical Earth of radius ``R_EARTH`` plus ``altitude_m``) seen from ``orbit``: the
+        station's inertial position turns with the Earth, ``r_gs_N(t) = R_z(gmst0_rad +
+        OMEGA_EARTH t) r_gs_ECEF``; target ``r_gs_N - r_N``, secondary axis towards the orbit
+        normal (``secondary_B`` default: least aligned with the boresight)."""
+        from attopt.environment.orbit import OMEGA_EARTH, R_EARTH
+        lat, lon = float(latitude_rad), float(longitude_rad)
+        if not (np.isfinite(lat) and np.isfinite(lon) and abs(lat) <= np.pi / 2):
+            raise SpecError(f"latitude must be in [-pi/2, pi/2] rad, got {latitude_rad!r}",
+                            field="latitude_rad")
+        r_ecef = (R_EARTH + float(altitude_m)) * np.array(
+            [np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)])
+
+        def station_N(t):
+            th = gmst0_rad + OMEGA_EARTH * np.atleast_1d(np.asarray(t, float))
+            c, s_ = np.cos(th), np.sin(th)
+            return np.stack([c * r_ecef[0] - s_ * r_ecef[1], s_ * r_ecef[0] + c * r_ecef[1],
+                             np.full_like(th, r_ecef[2])], axis=1)
+
+        def target(t):
+            return station_N(t) - orbit.state(np.atleast_1d(np.asarray(t, float)))[0]
+
+        def normal(t):
+            r, v = orbit.state(np.atleast_1d(np.asarray(t, float)))
+            return np.cross(r, v)
+
+        return cls(boresight_B, target, secondary_B, normal)
+
     def _target(self, t):
         v = np.asarray(self.target_N(t), float).reshape(np.size(t), 3)
         n = np.linalg.norm(v, axis=1, keepdims=True)
