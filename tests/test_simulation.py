@@ -317,3 +317,101 @@ def test_compiled_pd_loop_equals_the_python_loop():
     assert np.abs(U).max() == pytest.approx(0.1)          # saturated at the start: limits act
     np.testing.assert_allclose(X, run.x, atol=1e-11)
     np.testing.assert_allclose(U, run.u[:-1], atol=1e-12)
+
+
+def test_slew_solution_tracked_in_closed_loop():
+    # a minimum-time slew solved by the slew solver, flown by feed-forward of its inputs plus
+    # mrpFeedback about its reference trajectory
+    from attopt.mpc.slew import solve
+    from attopt.problem import (Attitude, BoundaryCondition, Objective, ObjectiveKind,
+                                SlewProblem, SolverOptions)
+    from attopt.simulation.controllers import SlewTracking
+    from attopt.simulation.loop import ClosedLoop, TorqueAllocation
+    from attopt.simulation.navigation import TruthNavigation
+    J = np.diag([10.0, 12.0, 8.0])
+    prob = SlewProblem(body=RigidBodySpec(J), actuators=(BodyTorqueSpec(max_torque_Nm=0.1),),
+                       initial=BoundaryCondition.rest(Attitude.identity()),
+                       final=BoundaryCondition.rest(Attitude.from_axis_angle([0, 0, 1],
+                                                                             np.deg2rad(30))),
+                       objective=Objective(ObjectiveKind.MINIMUM_TIME),
+                       solver=SolverOptions(intervals=40, multistart=1, refine=False))
+    sol = solve(prob)
+    plant = prob.plant()
+    tr = SlewTracking(sol, 2.0, 5.0, rate_hz=10)
+    x0 = np.r_[0, 0, 0, 1, 0, 0, 0.0]
+    b = plant.u_layout.blocks[0]
+    hw = {"torque": ActuatorHardware("torque", "tau_B", None, np.array(b.lower) * 1.5,
+                                     np.array(b.upper) * 1.5)}
+    T = float(sol.final_time_s)
+    run = ClosedLoop(plant, x0, 0.1, controllers=[tr], navigation=TruthNavigation(plant),
+                     allocation=TorqueAllocation("body_torque", None), hardware=hw,
+                     guidance=tr.reference).run(np.ceil(T) + 60)
+    # tracking error along the slew (reference: slerp of the solution's nodes)
+    during = run.t_s <= T
+    assert np.rad2deg(run.err_point_rad[during]).max() < 0.2
+    assert np.rad2deg(run.err_point_rad[-1]) < 1e-3
+    qf = prob.final.attitude.q_BN
+    assert np.rad2deg(_angle(qf, run.block("q_BN")[-1])) < 1e-3
+    # the feed-forward carried the manoeuvre: the applied torque follows the solution's
+    k = np.searchsorted(sol.t, run.t_s[during & (run.t_s > 1)], side="right") - 1
+    ff = sol.u["tau_B"][np.clip(k, 0, len(sol.u["tau_B"]) - 1)]
+    applied = run.input_block("tau_B")[during & (run.t_s > 1)]
+    assert np.median(np.abs(applied - ff)) < 0.02
+
+
+def test_thrusters_through_pwpf_in_the_loop():
+    # 12 thrusters (couples) on/off through PWPF at the truth sub-step, PD via the thruster
+    # allocator: the attitude converges into the PWPF dead band (commands below u_on / Km of
+    # full thrust do not fire: K sigma = 0.05 N m, ~0.1 deg) and the thrust is on/off
+    from attopt.actuators.thrusters import thruster_part
+    from attopt.simulation.loop import ClosedLoop, TorqueAllocation
+    from attopt.simulation.navigation import TruthNavigation
+    J = np.diag([10.0, 12.0, 8.0])
+    spec = ThrusterSetSpec.couples12(0.5, max_thrust_N=0.5)
+    plant = assemble_plant(RigidBodySpec(J), [thruster_part(spec)])
+    g = HoldGuidance(quat_from_axis_angle([0, 1.0, 0], np.deg2rad(10)))
+    c = MRPFeedback(100.0, 60.0, inertia_B=J, guidance=g, rate_hz=5)
+    b = plant.u_layout.blocks[0]
+    hw = {"thrusters": ActuatorHardware("thrusters", "F", spec, np.array(b.lower),
+                                        np.array(b.upper), modulation="pwpf",
+                                        pwpf=PWPFModulator())}
+    run = ClosedLoop(plant, np.r_[0, 0, 0, 1, 0, 0, 0.0], 0.2, controllers=[c],
+                     navigation=TruthNavigation(plant),
+                     allocation=TorqueAllocation("thrusters", spec), hardware=hw, guidance=g,
+                     substeps=20).run(120)
+    assert np.rad2deg(run.err_point_rad[0]) == pytest.approx(10)
+    assert np.rad2deg(run.err_point_rad[run.t_s > 90]).max() < 0.5
+    U = run.input_block("F")
+    assert np.any(U > 0)
+    # per period the mean thrust is a whole number of sub-steps at full thrust
+    n_on = U / 0.5 * 20
+    np.testing.assert_allclose(n_on, np.round(n_on), atol=1e-9)
+
+
+def test_environment_torques_closed_forms():
+    from attopt.dynamics.torques import aerodynamic_drag, residual_dipole, solar_pressure
+    from attopt.environment.magnetic_field import TiltedDipole
+    orbit = KeplerOrbit.circular(500e3, 0.9)
+    q = quat_from_axis_angle([0.2, 0.5, -0.3], 1.1)
+    t = 321.0
+    r_N, v_N = orbit.state(t)
+    from attopt.dynamics.quaternion import quat_rotate_to_body
+    # residual dipole: m x B_B with the field model
+    m = np.array([0.1, -0.2, 0.05])
+    B_B = quat_rotate_to_body(q, TiltedDipole().field_N(r_N, t))
+    T = np.asarray(residual_dipole(m, orbit).fn(q, np.zeros(3), t)).ravel()
+    np.testing.assert_allclose(T, np.cross(m, B_B), rtol=1e-10)
+    # solar pressure: r_cp x (-P A (1 + rho) s_B)
+    s_N = np.array([1.0, 2.0, -0.5])
+    s_B = quat_rotate_to_body(q, s_N / np.linalg.norm(s_N))
+    rcp = np.array([0.1, 0.0, -0.05])
+    T = np.asarray(solar_pressure(s_N, 2.0, rcp, 0.4).fn(q, np.zeros(3), t)).ravel()
+    np.testing.assert_allclose(T, np.cross(rcp, -4.54e-6 * 2.0 * 1.4 * s_B), rtol=2e-3)
+    # aerodynamic: r_cp x (-1/2 rho Cd A |v| v_B)
+    T = np.asarray(aerodynamic_drag(orbit, 1.5, rcp, 2.2, density_kg_m3=1e-12).fn(
+        q, np.zeros(3), t)).ravel()
+    v_B = quat_rotate_to_body(q, v_N)
+    np.testing.assert_allclose(T, np.cross(rcp, -0.5e-12 * 2.2 * 1.5 * np.linalg.norm(v_N) *
+                                           v_B), rtol=1e-10)
+    with pytest.raises(SpecError, match="reflectivity"):
+        solar_pressure(s_N, 1.0, rcp, 1.5)

@@ -407,10 +407,7 @@ def make_loop(sc: SimulationScenario, solution=None):
         if solution is None:
             from attopt.mpc.slew import solve
             solution = solve(sc.problem)
-        tr = C.SlewTracking(solution, c.pd.K_Nm, c.pd.P_Nms, Ki=c.pd.Ki_per_s,
-                            integral_limit=c.pd.integral_limit, inertia_B=J,
-                            rate_hz=c.rate_hz,
-                            wheel_axes_B=None if wheels is None else wheels.axes_B)
+        tr = C.SlewTracking(solution, c.pd.K_Nm, c.pd.P_Nms, rate_hz=c.rate_hz)
         ctrls.append(tr)
         guidance = tr.reference
     elif c.type == "bdot":

@@ -275,21 +275,34 @@ class MRPFeedback(Controller):
         return Command(torque_B=self.torque(t_s, est.q_BN, est.omega_B, h))
 
 
-class SlewTracking(MRPFeedback):
-    """A slew :class:`Solution` executed by tracking: the solution's inputs as feed-forward
-    plus :class:`MRPFeedback` about the solution's reference (:class:`SolutionGuidance`)."""
+class SlewTracking(Controller):
+    """A slew :class:`Solution` executed by tracking: the solution's own inputs as
+    feed-forward (held on its intervals, by input-block name) plus a PD law on the tracking
+    errors about its reference (:class:`SolutionGuidance`)::
+
+        torque_B = -(K sigma_BR + P omega_BR)       (through the allocator)
+        inputs   = u_solution(t)                     (added by the loop)
+
+    (not :class:`MRPFeedback`, whose model-based feed-forward ``I domega_RN + omega_RN x H``
+    would count the manoeuvre's torque twice). Gains ``K`` (N m), ``P`` (N m s)."""
 
     name = "slew_tracking"
+    needs = Need.ATTITUDE | Need.RATE
 
-    def __init__(self, solution, K, P, *, t0_s: float = 0.0, feedforward: bool = True, **kw):
+    def __init__(self, solution, K, P, *, rate_hz: float, t0_s: float = 0.0,
+                 feedforward: bool = True, **_ignored):
+        super().__init__(rate_hz)
+        for name, v in (("K", K), ("P", P)):
+            if not (np.isfinite(v) and v >= 0):
+                raise SpecError(f"must be a finite gain >= 0, got {v!r}", field=name)
+        self.K, self.P = float(K), float(P)
         self.reference = SolutionGuidance(solution, t0_s)
-        super().__init__(K, P, guidance=self.reference, **kw)
         self.feedforward = feedforward
 
     def step(self, t_s, est):
-        cmd = super().step(t_s, est)
+        sigma, w_BR, _, _ = attitude_error(est.q_BN, est.omega_B, self.reference, t_s)
         ff = self.reference.inputs(t_s) if self.feedforward else {}
-        return Command(torque_B=cmd.torque_B, inputs=ff)
+        return Command(torque_B=-(self.K * sigma + self.P * w_BR), inputs=ff)
 
 
 class BDot(Controller):
