@@ -66,24 +66,26 @@ class CEngine:
         self._dt = np.float32 if float32 else np.float64
         self._real = ctypes.c_float if float32 else ctypes.c_double
         self._lib = ctypes.CDLL(str(build_nmpc_library(form, spec, float32=float32)))
-        P = ctypes.POINTER(self._real)
-        self._lib.nmpc_prepare.argtypes = [P, P, P]
-        self._lib.nmpc_feedback.argtypes = [P, P, P, P, P, ctypes.POINTER(ctypes.c_int)]
+        vp = ctypes.c_void_p
+        self._lib.nmpc_prepare.argtypes = [vp, vp, vp]
+        self._lib.nmpc_feedback.argtypes = [vp, vp, vp, vp, vp, vp]
         N, nx, nu, ns = form.N, form.n_x, form.n_u, form.n_s
         self._dX = np.zeros((N + 1, nx), self._dt)
         self._dU = np.zeros((N, nu), self._dt)
         self._s = np.zeros((N, max(ns, 1)), self._dt)
+        self._kkt = np.zeros(1, self._dt)
+        self._it = np.zeros(1, np.intc)
+        # addresses of the output buffers, once (ctypes' data_as costs microseconds per call)
+        self._out = (self._dX.ctypes.data, self._dU.ctypes.data, self._s.ctypes.data,
+                     self._kkt.ctypes.data, self._it.ctypes.data)
         self._token = 0
-
-    def _p(self, a):
-        return a.ctypes.data_as(ctypes.POINTER(self._real))
 
     def prepare(self, Xbar, Ubar, P):
         """Linearise and condense in C at the iterate (arrays node-major, SI)."""
         X = np.ascontiguousarray(Xbar, self._dt)
         U = np.ascontiguousarray(Ubar, self._dt)
         Pp = np.ascontiguousarray(P, self._dt)
-        rc = self._lib.nmpc_prepare(self._p(X), self._p(U), self._p(Pp))
+        rc = self._lib.nmpc_prepare(X.ctypes.data, U.ctypes.data, Pp.ctypes.data)
         if rc != 0:
             raise NonFiniteError("the model produced non-finite values in the preparation (C)")
         self._token += 1
@@ -94,16 +96,13 @@ class CEngine:
         if data != self._token:
             raise RuntimeError("feedback on a preparation that is not the last one")
         d = np.ascontiguousarray(dx0, self._dt)
-        kkt = self._real(0.0)
-        it = ctypes.c_int(0)
-        st = self._lib.nmpc_feedback(self._p(d), self._p(self._dX), self._p(self._dU),
-                                     self._p(self._s), ctypes.byref(kkt), ctypes.byref(it))
+        st = self._lib.nmpc_feedback(d.ctypes.data, *self._out)
         ns = self.form.n_s
-        dX, dU = self._dX.astype(float), self._dU.astype(float)
-        s = self._s[:, :ns].astype(float)
-        ok = st == 0
-        return self._QPStep(dX, dU, s, ok, f"attopt C QP status {st}", float(kkt.value),
-                            int(it.value))
+        dX = np.array(self._dX, dtype=float)
+        dU = np.array(self._dU, dtype=float)
+        s = np.array(self._s[:, :ns], dtype=float)
+        return self._QPStep(dX, dU, s, st == 0, f"attopt C QP status {st}",
+                            float(self._kkt[0]), int(self._it[0]))
 
 
 def _factory(form, spec):
