@@ -86,7 +86,7 @@ def run_pd_compiled(duration, _cache={}):
 
 
 def run_nmpc(duration):
-    from attopt.mpc.nmpc import AttitudeReference, NMPC
+    from attopt.mpc.nmpc import NMPC, AttitudeReference
     from attopt.mpc.nmpc.b2 import b2_spec
     from attopt.simulation.nmpc import NMPCController
     spec, plant = _plant()
@@ -101,70 +101,13 @@ def run_nmpc(duration):
 
 
 def run_basilisk(duration):
-    from Basilisk.architecture import messaging
-    from Basilisk.fswAlgorithms import (attTrackingError, inertial3D, mrpFeedback,
-                                        rwMotorTorque)
-    from Basilisk.simulation import reactionWheelStateEffector, simpleNav, spacecraft
-    from Basilisk.utilities import (SimulationBaseClass, fswSetupRW, macros, simHelpers,
-                                    simIncludeRW)
-
-    from attopt.dynamics.quaternion import mrp_from_quat, mrp_shadow, quat_from_mrp
-    sim = SimulationBaseClass.SimBaseClass()
-    proc = sim.CreateNewProcess("p")
-    proc.addTask(sim.CreateNewTask("dyn", macros.sec2nano(0.02)), 100)
-    proc.addTask(sim.CreateNewTask("fsw", macros.sec2nano(0.1)), 50)
-    sc = spacecraft.Spacecraft()
-    sc.hub.mHub = 100.0
-    sc.hub.r_BcB_B = [[0.0], [0.0], [0.0]]
-    sc.hub.IHubPntBc_B = simHelpers.np2EigenMatrix3d((J + JS * A @ A.T).flatten())
-    sim.AddModelToTask("dyn", sc, 1)
-    fac = simIncludeRW.rwFactory()
-    for i in range(4):
-        fac.create("custom", A[:, i].tolist(), Omega=0.0, Js=JS, Jt=1e-12, Jg=1e-12,
-                   u_max=TMAX, maxMomentum=HMAX, rWB_B=[0.0, 0.0, 0.0],
-                   RWModel=messaging.BalancedWheels)
-    rws = reactionWheelStateEffector.ReactionWheelStateEffector()
-    fac.addToSpacecraft("rws", rws, sc)
-    sim.AddModelToTask("dyn", rws, 2)
-    nav = simpleNav.SimpleNav()
-    nav.scStateInMsg.subscribeTo(sc.scStateOutMsg)
-    sim.AddModelToTask("dyn", nav, 0)
-    ref = inertial3D.inertial3D()
-    ref.sigma_R0N = mrp_shadow(mrp_from_quat(Q_T)).tolist()
-    sim.AddModelToTask("fsw", ref, 10)
-    err = attTrackingError.attTrackingError()
-    err.attNavInMsg.subscribeTo(nav.attOutMsg)
-    err.attRefInMsg.subscribeTo(ref.attRefOutMsg)
-    sim.AddModelToTask("fsw", err, 9)
-    veh = messaging.VehicleConfigMsgPayload()
-    veh.ISCPntB_B = J.flatten().tolist()
-    vmsg = messaging.VehicleConfigMsg().write(veh)
-    fswSetupRW.clearSetup()
-    for i in range(4):
-        fswSetupRW.create(A[:, i].tolist(), JS, TMAX)
-    rmsg = fswSetupRW.writeConfigMessage()
-    ctl = mrpFeedback.mrpFeedback()
-    ctl.K, ctl.P, ctl.Ki, ctl.integralLimit = K, P, -1.0, 1.0
-    ctl.guidInMsg.subscribeTo(err.attGuidOutMsg)
-    ctl.vehConfigInMsg.subscribeTo(vmsg)
-    ctl.rwParamsInMsg.subscribeTo(rmsg)
-    ctl.rwSpeedsInMsg.subscribeTo(rws.rwSpeedOutMsg)
-    sim.AddModelToTask("fsw", ctl, 8)
-    mot = rwMotorTorque.rwMotorTorque()
-    mot.controlAxes_B = [1, 0, 0, 0, 1, 0, 0, 0, 1]
-    mot.vehControlInMsg.subscribeTo(ctl.cmdTorqueOutMsg)
-    mot.rwParamsInMsg.subscribeTo(rmsg)
-    sim.AddModelToTask("fsw", mot, 7)
-    rws.rwMotorCmdInMsg.subscribeTo(mot.rwMotorTorqueOutMsg)
-    rec = sc.scStateOutMsg.recorder(macros.sec2nano(1.0))
-    sim.AddModelToTask("dyn", rec)
-    sim.InitializeSimulation()
-    sim.ConfigureStopTime(macros.sec2nano(duration))
-    t0 = time.perf_counter()
-    sim.ExecuteSimulation()
-    el = time.perf_counter() - t0
+    from attopt.dynamics.quaternion import quat_from_mrp
+    from attopt.simulation.basilisk import basilisk_wheel_pd
     from attopt.simulation.loop import _angle
-    return el, float(np.rad2deg(_angle(Q_T, quat_from_mrp(np.array(rec.sigma_BN)[-1]))))
+    _, sig, _, _, wall = basilisk_wheel_pd(J, A, JS, K, P, Q_T, u_max=TMAX, h_max=HMAX,
+                                           dt_dyn=0.02, dt_fsw=0.1, t_end=duration,
+                                           record_dt=1.0)
+    return wall, float(np.rad2deg(_angle(Q_T, quat_from_mrp(sig[-1]))))
 
 
 def main():

@@ -22,9 +22,9 @@ import pytest
 pytest.importorskip("Basilisk")
 
 from Basilisk.architecture import messaging  # noqa: E402
-from Basilisk.fswAlgorithms import attTrackingError, inertial3D, mrpFeedback, rwMotorTorque  # noqa: E402
+from Basilisk.fswAlgorithms import mrpFeedback  # noqa: E402
 from Basilisk.simulation import (GravityGradientEffector, reactionWheelStateEffector,  # noqa: E402
-                                 simpleNav, spacecraft)
+                                 spacecraft)
 from Basilisk.utilities import (SimulationBaseClass, fswSetupRW, macros, simHelpers,  # noqa: E402
                                 simIncludeGravBody, simIncludeRW)
 
@@ -77,58 +77,11 @@ def _add_wheels(sim, sc, A, Js, omega0, task):
 
 
 def _basilisk_slew():
-    sim = SimulationBaseClass.SimBaseClass()
-    proc = sim.CreateNewProcess("p")
-    proc.addTask(sim.CreateNewTask("dyn", macros.sec2nano(DT_DYN)), 100)
-    proc.addTask(sim.CreateNewTask("fsw", macros.sec2nano(DT_FSW)), 50)
-    sc = spacecraft.Spacecraft()
-    sc.hub.mHub = 100.0
-    sc.hub.r_BcB_B = [[0.0], [0.0], [0.0]]
-    sc.hub.IHubPntBc_B = simHelpers.np2EigenMatrix3d(J_HUB.flatten())
-    sc.hub.sigma_BNInit = [[0.0], [0.0], [0.0]]
-    sc.hub.omega_BN_BInit = [[0.0], [0.0], [0.0]]
-    sim.AddModelToTask("dyn", sc, 1)
-    rws = _add_wheels(sim, sc, A_PYR, JS, OMEGA0, "dyn")
-    nav = simpleNav.SimpleNav()
-    nav.scStateInMsg.subscribeTo(sc.scStateOutMsg)
-    sim.AddModelToTask("dyn", nav, 0)
-    # flight software
-    ref = inertial3D.inertial3D()
-    ref.sigma_R0N = mrp_shadow(mrp_from_quat(Q_TARGET)).tolist()
-    sim.AddModelToTask("fsw", ref, 10)
-    err = attTrackingError.attTrackingError()
-    err.attNavInMsg.subscribeTo(nav.attOutMsg)
-    err.attRefInMsg.subscribeTo(ref.attRefOutMsg)
-    sim.AddModelToTask("fsw", err, 9)
-    veh = messaging.VehicleConfigMsgPayload()
-    veh.ISCPntB_B = (J_HUB - JS * A_PYR @ A_PYR.T).flatten().tolist()
-    veh_msg = messaging.VehicleConfigMsg().write(veh)
-    fswSetupRW.clearSetup()
-    for i in range(4):
-        fswSetupRW.create(A_PYR[:, i].tolist(), JS, U_MAX)
-    rw_msg = fswSetupRW.writeConfigMessage()
-    ctl = mrpFeedback.mrpFeedback()
-    ctl.K, ctl.P, ctl.Ki, ctl.integralLimit = K, P, -1.0, 1.0
-    ctl.guidInMsg.subscribeTo(err.attGuidOutMsg)
-    ctl.vehConfigInMsg.subscribeTo(veh_msg)
-    ctl.rwParamsInMsg.subscribeTo(rw_msg)
-    ctl.rwSpeedsInMsg.subscribeTo(rws.rwSpeedOutMsg)
-    sim.AddModelToTask("fsw", ctl, 8)
-    mot = rwMotorTorque.rwMotorTorque()
-    mot.controlAxes_B = [1, 0, 0, 0, 1, 0, 0, 0, 1]
-    mot.vehControlInMsg.subscribeTo(ctl.cmdTorqueOutMsg)
-    mot.rwParamsInMsg.subscribeTo(rw_msg)
-    sim.AddModelToTask("fsw", mot, 7)
-    rws.rwMotorCmdInMsg.subscribeTo(mot.rwMotorTorqueOutMsg)
-    rec = sc.scStateOutMsg.recorder(macros.sec2nano(DT_FSW))
-    wrec = rws.rwSpeedOutMsg.recorder(macros.sec2nano(DT_FSW))
-    sim.AddModelToTask("dyn", rec)
-    sim.AddModelToTask("dyn", wrec)
-    sim.InitializeSimulation()
-    sim.ConfigureStopTime(macros.sec2nano(T_END))
-    sim.ExecuteSimulation()
-    return (np.array(rec.sigma_BN), np.array(rec.omega_BN_B),
-            np.array(wrec.wheelSpeeds)[:, :4])
+    from attopt.simulation.basilisk import basilisk_wheel_pd
+    _, sig, om, speeds, _ = basilisk_wheel_pd(
+        J_HUB - JS * A_PYR @ A_PYR.T, A_PYR, JS, K, P, Q_TARGET, omega0_wheels=OMEGA0,
+        u_max=U_MAX, dt_dyn=DT_DYN, dt_fsw=DT_FSW, t_end=T_END)
+    return sig, om, speeds
 
 
 def _attopt_slew():

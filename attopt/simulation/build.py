@@ -20,6 +20,7 @@ import numpy as np
 
 from attopt.errors import SpecError
 from attopt.scenario import schema as S
+from attopt.scenario.loader import _At
 
 __all__ = ["SimulationScenario", "build_simulation", "make_loop"]
 
@@ -132,21 +133,21 @@ def _plant(problem, env, m: S.ScenarioFile):
         ext.append(TQ.gravity_gradient(problem.body, orbit, TQ.rotor_spin_inertia_B(
             [a.spec for a in problem.actuators])))
     if e.residual_dipole_Am2 is not None:
-        with _located("environment.residual_dipole_Am2"):
+        with _At("environment.residual_dipole_Am2"):
             fld = env.field if callable(getattr(env.field, "field_function", None)) else None
             ext.append(TQ.residual_dipole(e.residual_dipole_Am2, orbit, fld))
     if e.solar_pressure is not None:
         sp = e.solar_pressure
-        with _located("environment.solar_pressure"):
+        with _At("environment.solar_pressure"):
             ext.append(TQ.solar_pressure(env.sun.direction_N(0.0), sp.area_m2, sp.cp_offset_m,
                                          sp.reflectivity))
     if e.aerodynamic is not None:
         a = e.aerodynamic
-        with _located("environment.aerodynamic"):
+        with _At("environment.aerodynamic"):
             ext.append(TQ.aerodynamic_drag(orbit, a.area_m2, a.cp_offset_m, a.drag_coefficient,
                                            a.density_kg_m3))
     if e.disturbance_Nm is not None:
-        with _located("environment.disturbance_Nm"):
+        with _At("environment.disturbance_Nm"):
             ext.append(TQ.constant_disturbance(e.disturbance_Nm, e.disturbance_frame))
     plant = assemble_plant(problem.body, parts, ext)
     x0 = np.zeros(plant.n_x)
@@ -158,19 +159,6 @@ def _plant(problem, env, m: S.ScenarioFile):
     for name, v in problem.initial.actuator_states.items():
         x0[plant.x_layout[name]] = v
     return plant, x0
-
-
-class _located:
-    def __init__(self, field):
-        self.field = field
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, et, ev, tb):
-        if isinstance(ev, SpecError):
-            raise ev.located(field_prefix=self.field) from None
-        return False
 
 
 def _divides(rate, clock, field):
