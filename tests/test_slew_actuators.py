@@ -67,7 +67,8 @@ def test_thruster_propellant_matches_bang_off_bang():
     ta = (T - np.sqrt(T**2 - 4 * th * J / tau)) / 2
     m = 2 * (2 * 1.0 * ta) / (220 * G0)  # two thrusters of a couple, two firings
     assert sol.success
-    assert sol.objective == pytest.approx(m, rel=2e-3)
+    # the extrapolated objective (discrete N=100: 8.6e-4 above the closed form)
+    assert sol.objective == pytest.approx(m, rel=1e-4)
     assert np.min(sol.u["F"]) >= -1e-9 and np.max(sol.u["F"]) <= 1.0 + 1e-9
 
 
