@@ -175,3 +175,22 @@ def test_float_driver_close_to_double(small_pkg):
 
     ud, uf = nums(d, "alloc_u", 16), nums(f, "alloc_u", 8)
     assert ud.shape == uf.shape and np.max(np.abs(ud - uf)) < 1e-6
+
+
+def test_cli_codegen_closed_loop_nmpc_scenario_sources(tmp_path, capsys):
+    """A closed-loop NMPC scenario gives all three components; the header carries the sizes
+    and the layout (sources only: the builds are covered above)."""
+    from pathlib import Path
+
+    from attopt.cli import main
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "sim"
+    assert main(["codegen", str(root / "problems" / "sim_rw_slew_nmpc.yaml"), "--out", str(out),
+                 "--no-build"]) == 0
+    assert "components: mekf, alloc, nmpc" in capsys.readouterr().out
+    prob = (out / "nmpc_problem.h").read_text()
+    for macro in ("#define NMPC_N 20", "#define NMPC_NX 11", "#define NMPC_NU 4",
+                  "#define NMPC_NROW 80"):
+        assert macro in prob
+    hdr = (out / "attopt_flight.h").read_text()
+    assert "'q_BN', 'omega_B', 'h_w'" in hdr and "scalar last" in hdr
