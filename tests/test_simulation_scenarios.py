@@ -407,3 +407,33 @@ def test_every_scenario_key_is_documented_and_every_documented_key_exists():
               and issubclass(getattr(S, n), pydantic.BaseModel)
               and getattr(S, n).__module__ == S.__name__ and not n.startswith("_")}
     assert models - documented == set(), models - documented
+
+
+def test_closed_loop_scenario_refused_by_estimate(tmp_path, capsys):
+    code = main(["estimate", str(PROBLEMS / "sim_rw_slew_pd.yaml"), "--out",
+                 str(tmp_path / "o")])
+    assert code == 2 and "attopt simulate" in capsys.readouterr().err
+
+
+def test_slew_tracking_scenario_flies_the_optimal_slew():
+    import dataclasses
+
+    from attopt.mpc.slew import solve
+    from attopt.problem.spec import SolverOptions
+    from attopt.simulation.build import make_loop
+    d = variant(_load("sim_rw_slew_pd.yaml"), controller__type="slew_tracking",
+                controller__pd={"K_Nm": 4.0, "P_Nms": 8.0}, duration_s=80,
+                actuators__0__saturation_speed_rpm=None,
+                output__settle_s=60, output__pointing_requirement_deg=None)
+    sc = any_scenario_from_dict(d, "track.yaml")
+    sol = solve(dataclasses.replace(sc.problem, solver=SolverOptions(intervals=40,
+                                                                     multistart=1)))
+    r = make_loop(sc, solution=sol).run(sc.duration_s)
+    T = sol.final_time_s
+    assert 5 < T < 60
+    # the error is relative to the optimal trajectory: small along it, and the target reached
+    assert np.rad2deg(r.err_point_rad[r.t_s <= T]).max() < 1.0
+    q_t = sc.problem.final.attitude.q_BN
+    from attopt.dynamics.quaternion import quat_conj, quat_mul
+    dq = quat_mul(quat_conj(q_t), r.block("q_BN")[-1])
+    assert np.rad2deg(2 * np.arctan2(np.linalg.norm(dq[:3]), abs(dq[3]))) < 0.01

@@ -169,6 +169,9 @@ def scenario_from_dict(data, source: str = "<dict>") -> Scenario:
         m = validate_file_model(S.ScenarioFile, data, source)
     except SpecError as err:
         raise _one_line(err, source) if "\n" in err.message else err from None
+    if m.controller is not None:
+        raise SpecError("this is a closed-loop scenario (it has a 'controller'); run it with "
+                        "'attopt simulate'", field="controller", source=source)
     try:
         return _build(m, source)
     except SpecError as err:
