@@ -91,7 +91,7 @@ def main():
 
     k = [0]
 
-    busy = {}
+    busy, cpu = {}, {}
 
     def campaign(name, **kw):
         k[0] += 1
@@ -99,6 +99,7 @@ def main():
         r = execute(camp, tmp / f"out{k[0]}", progress=False, **kw)
         el = time.perf_counter() - t
         busy.setdefault(name, []).append(float(r.table().wall_s.sum()))
+        cpu.setdefault(name, []).append(float(r.table().cpu_s.mean()))
         return el
 
     res = {"direct loop": [], "1 worker": [], "2 workers": []}
@@ -121,12 +122,14 @@ def main():
                     for _ in range(a.repeats)]
             print(f"LocalCluster start-up: {start:.2f} s (not in the figures below)")
     med = {k_: statistics.median(v) for k_, v in res.items()}
-    print(f"{'':22s} {'median s':>9s} {'runs/min':>9s} {'s/run':>8s} {'busy':>5s}   "
-          "(all repeats, s)")
+    print(f"{'':22s} {'median s':>9s} {'runs/min':>9s} {'s/run':>8s} {'busy':>5s} "
+          f"{'cpu/run':>8s}   (all repeats, s)")
+    occ = {}
     for name, t in med.items():
-        occ = statistics.median(b / e for b, e in zip(busy[name], res[name])) \
+        occ[name] = statistics.median(b / e for b, e in zip(busy[name], res[name])) \
             if name in busy else 1.0
-        print(f"{name:22s} {t:9.2f} {60 * n / t:9.1f} {t / n:8.3f} {occ:5.2f}   "
+        c = f"{statistics.median(cpu[name]):8.3f}" if name in cpu else f"{'':8s}"
+        print(f"{name:22s} {t:9.2f} {60 * n / t:9.1f} {t / n:8.3f} {occ[name]:5.2f} {c}   "
               + " ".join(f"{x:.2f}" for x in res[name]))
     print("busy = sum of the runs' own wall times / elapsed: runs in flight on average "
           "(2.00 = both workers always busy; the machinery adds no serial wait)")
@@ -140,6 +143,11 @@ def main():
           "execution, immune to load drift)")
     print(f"speed-up 2 workers / 1 worker: {med['1 worker'] / med['2 workers']:.2f}x   "
           "[target >= 1.8x, needs 2 free cores]")
+    c1, c2 = statistics.median(cpu["1 worker"]), statistics.median(cpu["2 workers"])
+    print(f"projected on 2 free cores (busy x CPU-per-run ratio, load independent): "
+          f"{occ['2 workers'] * c1 / c2:.2f}x local, "
+          + (f"{occ['dask LocalCluster 2'] * c1 / statistics.median(cpu['dask LocalCluster 2']):.2f}"
+             "x dask" if "dask LocalCluster 2" in cpu else "no dask"))
     if "dask LocalCluster 2" in med:
         print(f"speed-up dask LocalCluster(2) / 1 worker: "
               f"{med['1 worker'] / med['dask LocalCluster 2']:.2f}x")

@@ -72,8 +72,9 @@ class RunRecord:
     spawn_key : tuple
     noise_seed : int or None
         The scenario seed written into the drawn document.
-    wall_s : float
-        Wall-clock time of the run (s); the only field that differs between repetitions.
+    wall_s, cpu_s : float
+        Wall-clock and CPU time (of its process) of the run (s); the only fields that differ
+        between repetitions.
     """
 
     index: int
@@ -88,6 +89,7 @@ class RunRecord:
     spawn_key: tuple
     noise_seed: int | None
     wall_s: float
+    cpu_s: float = float("nan")
 
     @property
     def ok(self) -> bool:
@@ -105,7 +107,7 @@ def run_one(campaign, index: int) -> RunRecord:
     """Draw, validate and evaluate run ``index`` of ``campaign`` (prepared, see
     :func:`attopt.campaign.runners.prepare`). Never raises for a failing run: the error is
     recorded in the returned :class:`RunRecord`."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     params, noise = {}, None
     try:
         draw = campaign.draw(index)
@@ -113,12 +115,12 @@ def run_one(campaign, index: int) -> RunRecord:
         out = evaluate(campaign, draw)
         return RunRecord(int(index), RunStatus.OK, "", None, None, params, out.figures,
                          out.histories, campaign.seed, (int(index),), noise,
-                         time.perf_counter() - t0)
+                         time.perf_counter() - t0, time.process_time() - c0)
     except Exception as err:  # noqa: BLE001 - a failing run is data, recorded with its error
         tb = "".join(traceback.format_exception(type(err), err, err.__traceback__, limit=-6))
         return RunRecord(int(index), RunStatus.FAILED, _one_line(err), type(err).__name__, tb,
                          params, {}, None, campaign.seed, (int(index),), noise,
-                         time.perf_counter() - t0)
+                         time.perf_counter() - t0, time.process_time() - c0)
 
 
 # ---- local worker processes ------------------------------------------------------------------

@@ -2,7 +2,8 @@
 checks with confidence bounds, rank-correlation sensitivity, and their files.
 
 Table columns: ``run``, ``status`` (``ok``/``failed``), ``error_type``, ``detail`` (the error),
-``seed``, ``noise_seed``, ``wall_s`` (wall clock: the only column that differs between repeats),
+``seed``, ``noise_seed``, ``wall_s`` and ``cpu_s`` (wall-clock and CPU time of the run: the only
+columns that differ between repeats),
 one ``draw.<path>[...]`` column per drawn parameter, then one column per figure (NaN for failed
 runs).
 
@@ -30,10 +31,10 @@ from attopt.io import write_json
 __all__ = ["CampaignResult", "PERCENTILES", "TIMING_COLUMNS"]
 
 PERCENTILES = (50.0, 90.0, 99.0, 99.73)
-TIMING_COLUMNS = ("wall_s", "solver_wall_s")
+TIMING_COLUMNS = ("wall_s", "cpu_s", "solver_wall_s")
 """Wall-clock columns (differ between repetitions; every other column is bit-identical)."""
 
-_BASE = ("run", "status", "error_type", "detail", "seed", "noise_seed", "wall_s")
+_BASE = ("run", "status", "error_type", "detail", "seed", "noise_seed", "wall_s", "cpu_s")
 
 
 def _pct_key(p: float) -> str:
@@ -84,7 +85,7 @@ class CampaignResult:
             for r in self.records:
                 row = {"run": r["run"], "status": r["status"], "error_type": r["error_type"],
                        "detail": r["detail"], "seed": r["seed"], "noise_seed": r["noise_seed"],
-                       "wall_s": r["wall_s"]}
+                       "wall_s": r["wall_s"], "cpu_s": r.get("cpu_s")}
                 for p in params:
                     row[f"draw.{p}"] = r["params"].get(p, math.nan)
                 for f in figs:
@@ -96,6 +97,7 @@ class CampaignResult:
                 df[c] = df[c].astype(float)
             df["noise_seed"] = df["noise_seed"].astype("Int64")
             df["wall_s"] = df["wall_s"].astype(float)
+            df["cpu_s"] = df["cpu_s"].astype(float)
             self._table = df.sort_values("run").reset_index(drop=True)
         return self._table
 

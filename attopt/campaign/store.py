@@ -130,7 +130,7 @@ class RunStore:
         data = {"run": rec.index, "status": rec.status.value, "detail": rec.detail,
                 "error_type": rec.error_type, "traceback": rec.traceback, "seed": rec.seed,
                 "spawn_key": list(rec.spawn_key), "noise_seed": rec.noise_seed,
-                "wall_s": rec.wall_s, "params": rec.params, "figures": rec.figures,
+                "wall_s": rec.wall_s, "cpu_s": rec.cpu_s, "params": rec.params, "figures": rec.figures,
                 "histories": sorted(rec.histories) if rec.histories else []}
         _write_atomic(self.json_path(rec.index), lambda fh: fh.write(_json_bytes(data)))
 
