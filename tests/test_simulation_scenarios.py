@@ -437,3 +437,33 @@ def test_slew_tracking_scenario_flies_the_optimal_slew():
     from attopt.dynamics.quaternion import quat_conj, quat_mul
     dq = quat_mul(quat_conj(q_t), r.block("q_BN")[-1])
     assert np.rad2deg(2 * np.arctan2(np.linalg.norm(dq[:3]), abs(dq[3]))) < 0.01
+
+
+def test_sensor_outage_and_gyro_bias_jump_are_injected():
+    d = _load("sim_rw_slew_wheel_failure.yaml")
+    d = variant(d, hardware=None, duration_s=120, output__settle_s=100,
+                output__pointing_requirement_deg=None,
+                manoeuvre={"type": "hold", "target": {"attitude": {"quaternion": [0, 0, 0, 1]}}},
+                faults=[{"type": "sensor_outage", "sensor": "star_tracker", "start_s": 30,
+                         "end_s": 60},
+                        {"type": "gyro_bias_jump", "time_s": 20, "delta_deg_h": [0, 0, 30]}])
+    sc = any_scenario_from_dict(d, "faults.yaml")
+    from attopt.simulation.build import make_loop
+    loop = make_loop(sc)
+    r = loop.run(sc.duration_s)
+    st = r.extra["navigation"]["star_tracker"]
+    assert st["in_outage"] == 60                       # 30 s at 2 Hz
+    sig = np.linalg.norm(r.sigma_att_rad, axis=1)
+    i30, i59, i90 = (np.searchsorted(r.t_s, x) for x in (30.0, 59.9, 90.0))
+    assert sig[i59] > 2 * sig[i30]                     # the filter knows it is coasting
+    assert sig[i90] < 0.5 * sig[i59]                    # and recovers
+    # the bias estimate moves towards the 30 deg/h step about z once the tracker is back (at
+    # the filter's bias bandwidth, which its small rate random walk keeps slow: a jump is
+    # not in its model)
+    b_true = loop.navigation.true_bias_B(120.0)
+    b_est = loop.navigation.mekf.bias_B
+    step = np.deg2rad(30 / 3600)
+    assert 0.4 * step < b_est[2] - sc.gyro.bias0_rad_s[2] < 1.2 * step
+    assert b_true[2] - sc.gyro.bias0_rad_s[2] == pytest.approx(np.deg2rad(30 / 3600), rel=1e-6,
+                                                               abs=np.deg2rad(1 / 3600))
+    assert [f["type"] for f in r.faults] == ["sensor_outage", "gyro_bias_jump"]

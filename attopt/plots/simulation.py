@@ -32,6 +32,14 @@ def _save(plt, fig, path):
     return path
 
 
+def _keep_out(sc) -> list:
+    """Keep-out cones of the scenario's NMPC (``controller.nmpc.constraints.keep_out``)."""
+    if sc is None or sc.model.controller is None or not sc.model.controller.nmpc:
+        return []
+    cons = sc.model.controller.nmpc.get("constraints") or {}
+    return [c for c in cons.get("keep_out", []) if isinstance(c, dict)]
+
+
 def plot_run(run, out_dir) -> list:
     """Write the PNG files of the module docstring into ``out_dir`` (created if missing);
     returns their paths. Time in s, angles in deg, rates in deg/s, inputs normalised."""
@@ -108,13 +116,19 @@ def plot_run(run, out_dir) -> list:
     files.append(_save(plt, fig, out / "timing.png"))
 
     from attopt.dynamics.quaternion import quat_rotate_to_inertial
-    from attopt.plots.sky import BODY_AXES, draw_path, sky_axes
+    from attopt.plots.sky import BODY_AXES, draw_cone, draw_path, sky_axes
     fig = plt.figure(figsize=(9, 5))
-    ax = sky_axes(fig, title="body axes on the sky (N, equal-area)")
+    ax = sky_axes(fig, title="body axes and constrained boresights on the sky (N, equal-area)")
     q = run.block("q_BN")
     for (name, axis), col in zip(BODY_AXES.items(), ("C0", "C1", "C4")):
         draw_path(ax, quat_rotate_to_inertial(q, np.broadcast_to(axis, (len(q), 3))),
                   color=col, label=name)
+    for i, c in enumerate(_keep_out(sc)):
+        draw_cone(ax, c["direction_N"], np.deg2rad(c["half_angle_deg"]),
+                  label=c.get("name") or f"keep-out {i + 1}")
+        draw_path(ax, quat_rotate_to_inertial(q, np.broadcast_to(
+            np.asarray(c["boresight_B"], float) / np.linalg.norm(c["boresight_B"]),
+            (len(q), 3))), color="C3", label=f"boresight {c['boresight_B']}", markers=True)
     ax.legend(fontsize=8, loc="lower right")
     files.append(_save(plt, fig, out / "sky.png"))
     return files
