@@ -467,3 +467,13 @@ def test_sensor_outage_and_gyro_bias_jump_are_injected():
     assert b_true[2] - sc.gyro.bias0_rad_s[2] == pytest.approx(np.deg2rad(30 / 3600), rel=1e-6,
                                                                abs=np.deg2rad(1 / 3600))
     assert [f["type"] for f in r.faults] == ["sensor_outage", "gyro_bias_jump"]
+
+
+@pytest.mark.slow
+def test_nmpc_wheel_failure_scenario_still_converges():
+    sc = load_any_scenario(PROBLEMS / "sim_rw_slew_nmpc_wheel_failure.yaml")
+    r = simulate(sc)
+    s = summarise(r)
+    assert s["pointing_error"]["met_after_settle"] is True          # 0.02 deg after 100 s
+    assert np.all(r.input_block("tau_w")[r.t_s > 8.05, 0] == 0.0)
+    assert s["counters"]["nmpc"]["statuses"].get("solved", 0) == s["counters"]["nmpc"]["steps"]
