@@ -1,8 +1,8 @@
 """B2 with the generated C code (issue 9): the C RTI step timed in C, the same step through the
 Python NMPC (``backend="c"``), the Python NMPC (DAQP) and do-mpc in the same run; the wheel
-allocator and the MEKF in C; Cortex-M7 instruction counts per step under QEMU (optional).
+allocator and the MEKF in C; Cortex-M7 instruction counts per step on QEMU's mps2-an500.
 
-Run:  python benchmarks/bench_codegen.py [--repeat 3] [--skip-dompc] [--qemu-icount]
+Run:  python benchmarks/bench_codegen.py [--repeat 3] [--skip-dompc] [--no-m7]
 
 Timing: the C step in C with clock_gettime around each ``nmpc_step`` (wall, CLOCK_MONOTONIC)
 and the thread's CPU time (CLOCK_THREAD_CPUTIME_ID, which leaves out the time a shared machine
@@ -29,7 +29,8 @@ import numpy as np
 import attopt.codegen.nmpc_backend  # noqa: F401  (registers backend "c")
 from attopt.actuators import WheelArraySpec
 from attopt.codegen.build import CSRC
-from attopt.codegen.emit import arm_tools, build_cortex_m7, build_host, emit, run_qemu
+from attopt.codegen.emit import (arm_tools, build_cortex_m7, build_host, build_m7_machine, emit,
+                                 run_qemu_system)
 from attopt.estimation.mekf import MEKFConfig
 from attopt.mpc.allocation import WheelAllocator
 from attopt.mpc.nmpc import NMPC, AttitudeReference, NMPCSolver
@@ -73,8 +74,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3, help="closed loops per timed option")
     ap.add_argument("--skip-dompc", action="store_true")
-    ap.add_argument("--qemu-icount", action="store_true",
-                    help="Cortex-M7 instruction counts of steps 1 and 2 under QEMU (minutes)")
+    ap.add_argument("--no-m7", action="store_true",
+                    help="skip the Cortex-M7 instruction counts (qemu-system-arm mps2-an500)")
     a = ap.parse_args(argv)
     bn = _bench_nmpc()
     load = os.getloadavg()[0]
@@ -98,12 +99,13 @@ def main(argv=None):
         for name, opt, extra in builds:
             ctime[name] = c_timings(pkg, opt, extra)
         icount = None
-        if a.qemu_icount and all(arm_tools().values()):
-            icount = {}
-            for k in (1, 2):
-                r = build_cortex_m7(pkg, defines=(f"ATTOPT_NMPC_DRIVER_STEPS={k}",),
-                                    subdir=f"m7_steps{k}")
-                icount[k] = run_qemu(r, count_instructions=True, timeout_s=3000)[1]
+        if not a.no_m7 and arm_tools()["arm-none-eabi-gcc"] and shutil.which("qemu-system-arm"):
+            out = run_qemu_system(build_m7_machine(pkg))
+            icount = {
+                "nmpc": np.array([int(ln.split()[1]) for ln in out.splitlines()
+                                  if ln.startswith("nmpc_count")]),
+                "alloc": [int(v) for ln in out.splitlines() if ln.startswith("alloc_count")
+                          for v in ln.split()[1:]]}
             m7 = build_cortex_m7(pkg)
 
     rows = []
@@ -154,10 +156,13 @@ def main(argv=None):
     print(f"MEKF in C: propagate median {pr[0]:.2f} us (p99 {pr[1]:.2f}), quaternion update "
           f"median {up[0]:.2f} us (p99 {up[1]:.2f})")
     if icount:
-        print(f"\nCortex-M7 (qemu-arm, Thumb-2/FPv5 build, -O2): driver with 1 step "
-              f"{icount[1]:,} instructions, with 2 steps {icount[2]:,}: step 2 (saturated, warm) "
-              f"{icount[2] - icount[1]:,} instructions (~{(icount[2] - icount[1]) / 400e3:.1f} ms "
-              f"at 400 MHz and 1 instruction per cycle)")
+        c = icount["nmpc"]
+        print(f"\nCortex-M7 (qemu-system-arm -M mps2-an500 -icount shift=0, -O2 flight build): "
+              f"instructions per NMPC step over the B2 loop: median {np.median(c):,.0f}, p99 "
+              f"{np.percentile(c, 99):,.0f}, max {c.max():,.0f} (cold first step); at 400 MHz "
+              f"and 1 instruction per cycle: median {np.median(c) / 400:.0f} us")
+        print(f"  allocator: mean {icount['alloc'][0]:,} and max {icount['alloc'][1]:,} "
+              f"instructions per call over the driver's 2000 calls")
         print(f"  {m7.summary()}")
     print("\nTargets: C RTI step median <= 150 us, p99 <= 400 us; from Python <= 200 us median; "
           "allocator <= 5 us")

@@ -194,3 +194,23 @@ def test_cli_codegen_closed_loop_nmpc_scenario_sources(tmp_path, capsys):
         assert macro in prob
     hdr = (out / "attopt_flight.h").read_text()
     assert "'q_BN', 'omega_B', 'h_w'" in hdr and "scalar last" in hdr
+
+
+@pytest.mark.skipif(shutil.which("qemu-system-arm") is None or
+                    shutil.which("arm-none-eabi-gcc") is None,
+                    reason="no qemu-system-arm / arm-none-eabi-gcc (apt-get install -y "
+                           "qemu-system-arm gcc-arm-none-eabi libnewlib-arm-none-eabi)")
+def test_mps2_an500_cortex_m7_machine_run(small_pkg):
+    """The bare-metal image on QEMU's Cortex-M7 machine model (mps2-an500): the allocator's
+    records bit-identical to x86-64, per-call instruction counts reported."""
+    from attopt.codegen.emit import build_host, build_m7_machine, run_qemu_system
+    from attopt.codegen.flight import _compare
+    out = run_qemu_system(build_m7_machine(small_pkg))
+    plain = "\n".join(ln for ln in out.splitlines() if not ln.startswith("alloc_count")) + "\n"
+    _, x86, _ = _run(build_host(small_pkg))
+    cmp = _compare(x86, plain)
+    assert cmp["same_length"] and plain.strip().endswith("end 0")
+    assert not any(r.startswith("alloc") for r in cmp["differing_records"])
+    mean, mx = (int(v) for v in next(ln for ln in out.splitlines()
+                                     if ln.startswith("alloc_count")).split()[1:])
+    assert 0 < mean <= mx

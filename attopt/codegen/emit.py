@@ -31,7 +31,8 @@ from attopt.codegen.build import CSRC, SANITIZE_FLAGS, STRICT_FLAGS, find_cc
 from attopt.errors import SpecError
 
 __all__ = ["Component", "FlightPackage", "TargetReport", "emit", "build_host",
-           "build_cortex_m7", "run_qemu", "M7_FLAGS", "CROSS_INSTALL_COMMAND",
+           "build_cortex_m7", "run_qemu", "build_m7_machine", "run_qemu_system", "M7_FLAGS",
+           "CROSS_INSTALL_COMMAND",
            "mekf_component", "allocator_component"]
 
 #: the one OS command that installs the cross compiler and QEMU (Debian/Ubuntu)
@@ -221,11 +222,20 @@ m7: $(SRC) driver.c io_qemu.c
 qemu: m7
 \t$(QEMU) -cpu max ./attopt_driver_m7.elf
 
+# bare-metal image for QEMU's mps2-an500 (Cortex-M7) machine, per-step instruction counts
+m7-machine: $(SRC) driver.c start_m7.c
+\t$(ARM_CC) -std=c99 -O2 {m7} -c start_m7.c -o start_m7.o
+\t$(ARM_CC) $(CFLAGS) {m7} -DATTOPT_STEP_COUNTER -ffunction-sections -fdata-sections \\
+\t  -nostartfiles -T m7.ld -Wl,--gc-sections $(SRC) driver.c start_m7.o \\
+\t  -o attopt_driver_mps2.elf -lm -lc -lgcc
+\tqemu-system-arm -M mps2-an500 -nographic -icount shift=0 \\
+\t  -semihosting-config enable=on,target=native -kernel attopt_driver_mps2.elf
+
 clean:
-\trm -f attopt_driver attopt_driver_float attopt_driver_asan attopt_driver_m7.elf *.o *.a \\
+\trm -f attopt_driver attopt_driver_float attopt_driver_asan attopt_driver_*.elf *.o *.a \\
 \t  *.su *.ci
 
-.PHONY: all lib asan m7 qemu clean
+.PHONY: all lib asan m7 qemu m7-machine clean
 """
 
 
@@ -282,7 +292,7 @@ def emit(out_dir, *, mekf=None, allocator=None, nmpc=None, extra=(),
     files = list(_COMMON)
     for c in comps:
         files += [f for f in c.csrc if f not in files]
-    for f in files + ["at_io.h", "driver.c", "io_host.c", "io_qemu.c"]:
+    for f in files + ["at_io.h", "driver.c", "io_host.c", "io_qemu.c", "start_m7.c", "m7.ld"]:
         shutil.copyfile(CSRC / f, out / f)
     gen_c = []
     for c in comps:
@@ -494,3 +504,50 @@ def run_qemu(report_or_elf, *, timeout_s: float = 600.0, count_instructions: boo
     if res.returncode not in (0, 1):
         raise CodegenError(f"qemu-arm run failed (exit {res.returncode}): {res.stderr[-2000:]}")
     return res.stdout, count[0]
+
+
+def build_m7_machine(pkg: FlightPackage, *, float32: bool = False,
+                     step_counter: bool = True) -> Path:
+    """Bare-metal Cortex-M7 image of the driver for QEMU's ``mps2-an500`` machine
+    (``start_m7.c``: vector table, FPU enable, semihosting output; ``m7.ld``: code at 0x0, data
+    at 0x20000000). With ``step_counter`` the driver prints the instructions of every NMPC step
+    and allocator call (SysTick under ``-icount shift=0``)."""
+    from attopt.codegen import CodegenError
+    cc = arm_tools()["arm-none-eabi-gcc"]
+    if cc is None:
+        raise CodegenError(f"arm-none-eabi-gcc not found; install it with: "
+                           f"{CROSS_INSTALL_COMMAND}")
+    d = pkg.out_dir / ("mps2_float" if float32 else "mps2")
+    d.mkdir(exist_ok=True)
+    flags = [*STRICT_FLAGS, *EXTRA_FLAGS, "-O2", *M7_FLAGS, "-ffunction-sections",
+             "-fdata-sections", f"-I{pkg.out_dir}"]
+    if float32:
+        flags.append("-DATTOPT_FLOAT")
+    if step_counter:
+        flags.append("-DATTOPT_STEP_COUNTER")
+    srcs = [pkg.out_dir / s for s in (*pkg.sources, "driver.c")]
+    elf = d / "attopt_driver_mps2.elf"
+    # the start-up (vector table of addresses) is harness code outside ISO C: no -pedantic
+    _run([cc, "-std=c99", "-O2", *M7_FLAGS, f"-I{pkg.out_dir}", "-c",
+          pkg.out_dir / "start_m7.c", "-o", "start_m7.o"], d, "mps2-an500 start-up")
+    _run([cc, *flags, "-nostartfiles", "-T", pkg.out_dir / "m7.ld", "-Wl,--gc-sections",
+          *srcs, "start_m7.o", "-o", elf.name, "-lm", "-lc", "-lgcc"], d, "mps2-an500 build")
+    return elf
+
+
+def run_qemu_system(elf, *, timeout_s: float = 900.0) -> str:
+    """Run a :func:`build_m7_machine` image on ``qemu-system-arm -M mps2-an500`` (a Cortex-M7
+    CPU model) with ``-icount shift=0`` (deterministic: 1 ns of virtual time per
+    instruction); returns the driver's output."""
+    from attopt.codegen import CodegenError
+    q = shutil.which("qemu-system-arm")
+    if q is None:
+        raise CodegenError("qemu-system-arm not found; install it with: apt-get install -y "
+                           "qemu-system-arm")
+    res = subprocess.run([q, "-M", "mps2-an500", "-nographic", "-icount", "shift=0",
+                          "-semihosting-config", "enable=on,target=native", "-kernel",
+                          str(elf)], capture_output=True, text=True, timeout=timeout_s)
+    if "end " not in res.stdout:
+        raise CodegenError(f"mps2-an500 run failed (exit {res.returncode}): "
+                           f"{res.stderr[-2000:]}")
+    return res.stdout

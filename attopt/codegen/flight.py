@@ -19,6 +19,7 @@ reports the Cortex-M7 image and runs it under ``qemu-arm`` when the tools are in
 """
 from __future__ import annotations
 
+import shutil
 import subprocess
 import time
 from dataclasses import dataclass, field
@@ -118,12 +119,13 @@ class FlightCodeReport:
     host: dict = field(default_factory=dict)
     cortex_m7: dict | None = None
     qemu: dict | None = None
+    mps2: dict | None = None
     skipped: list = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return {"out_dir": str(self.out_dir), "components": list(self.components),
                 "files": list(self.files), "host": self.host, "cortex_m7": self.cortex_m7,
-                "qemu": self.qemu, "skipped": self.skipped}
+                "qemu": self.qemu, "mps2_an500": self.mps2, "skipped": self.skipped}
 
     def lines(self) -> list:
         out = [f"components: {', '.join(self.components)}; {len(self.files)} files"]
@@ -136,6 +138,16 @@ class FlightCodeReport:
                        f"({' -> '.join(m['worst_chain'])})")
         if self.qemu:
             out.append(f"qemu-arm: {self.qemu['summary']}")
+        if self.mps2:
+            c = self.mps2["comparison"]
+            line = (f"mps2-an500 (Cortex-M7 model): {c['identical_lines']}/{c['lines']} records "
+                    f"bit-identical to x86-64")
+            if "nmpc_step_instructions" in self.mps2:
+                n = self.mps2["nmpc_step_instructions"]
+                line += (f"; NMPC step {n['median']:,.0f} instructions median, {n['max']:,} max")
+            if "alloc_instructions" in self.mps2:
+                line += f"; allocator {self.mps2['alloc_instructions']['mean']:,} mean"
+            out.append(line)
         out += [f"skipped: {s}" for s in self.skipped]
         return out
 
@@ -177,7 +189,8 @@ def generate_flight_code(source, out_dir, *, plant_file=None, force: bool = Fals
     missing), False = skip. Returns the :class:`FlightCodeReport`.
     """
     from attopt.codegen.emit import (CROSS_INSTALL_COMMAND, arm_tools, build_cortex_m7,
-                                     build_host, emit, run_qemu)
+                                     build_host, build_m7_machine, emit, run_qemu,
+                                     run_qemu_system)
     from attopt.io import atomic_output_dir, write_json
     from attopt.codegen import CodegenError
     comps = components_from_file(source, plant_file=plant_file)
@@ -236,6 +249,26 @@ def generate_flight_code(source, out_dir, *, plant_file=None, force: bool = Fals
             else:
                 rep.skipped.append(f"qemu-arm run (not installed: {CROSS_INSTALL_COMMAND})"
                                    if not have_qemu else "qemu-arm run")
+            if shutil.which("qemu-system-arm") and build:
+                out = run_qemu_system(build_m7_machine(pkg))
+                counts = [int(ln.split()[1]) for ln in out.splitlines()
+                          if ln.startswith("nmpc_count")]
+                plain = "\n".join(ln for ln in out.splitlines()
+                                  if not ln.startswith(("nmpc_count", "alloc_count"))) + "\n"
+                cmp = _compare(outs[False], plain)
+                alloc = [int(v) for ln in out.splitlines() if ln.startswith("alloc_count")
+                         for v in ln.split()[1:]]
+                rep.mps2 = {"machine": "qemu-system-arm -M mps2-an500 (Cortex-M7), -icount "
+                                       "shift=0", "comparison": cmp}
+                if counts:
+                    rep.mps2["nmpc_step_instructions"] = {
+                        "median": float(np.median(counts)), "p99": float(np.percentile(counts, 99)),
+                        "max": int(max(counts))}
+                if alloc:
+                    rep.mps2["alloc_instructions"] = {"mean": alloc[0], "max": alloc[1]}
+            else:
+                rep.skipped.append("mps2-an500 run (qemu-system-arm not installed: apt-get "
+                                   "install -y qemu-system-arm)")
         elif build:
             rep.skipped.append(f"Cortex-M7 build (arm-none-eabi-gcc not installed: "
                                f"{CROSS_INSTALL_COMMAND})" if not have_cross else

@@ -15,6 +15,10 @@
 
 static int failures = 0;
 
+#ifdef ATTOPT_STEP_COUNTER
+unsigned long at_counter(void);   /* start_m7.c: instructions counted by QEMU's -icount */
+#endif
+
 #if defined(ATTOPT_HAS_MEKF) || defined(ATTOPT_HAS_ALLOC)
 static uint32_t rng_state = 2463534242u;
 
@@ -167,6 +171,9 @@ static void run_alloc(void)
     alloc_info info;
     int k, i;
     const int n = ATTOPT_ALLOC_CONFIG.n;
+#ifdef ATTOPT_STEP_COUNTER
+    unsigned long count_sum = 0, count_max = 0;
+#endif
     for (i = 0; i < n; ++i) acc[i] = AT_LIT(0.0);
     for (k = 0; k < 2000; ++k) {
         T[0] = uni(AT_LIT(-0.25), AT_LIT(0.25));
@@ -178,8 +185,19 @@ static void run_alloc(void)
         w[2] = uni(AT_LIT(-0.05), AT_LIT(0.05));
         if (k % 53 == 7) T[k % 3] = fuzz_value(k);
         if (k % 71 == 5) h[k % n] = fuzz_value(k);
+#ifdef ATTOPT_STEP_COUNTER
+        {
+            const unsigned long c0 = at_counter();
+            (void)alloc_wheels(&ATTOPT_ALLOC_CONFIG, T, (k & 1) ? h : 0, (k & 1) ? w : 0, u, a,
+                               &info);
+            const unsigned long dc = at_counter() - c0;
+            count_sum += dc;
+            if (dc > count_max) count_max = dc;
+        }
+#else
         (void)alloc_wheels(&ATTOPT_ALLOC_CONFIG, T, (k & 1) ? h : 0, (k & 1) ? w : 0, u, a,
                            &info);
+#endif
         check_finite(u, n);
         for (i = 0; i < n; ++i) acc[i] += u[i];
         if (k % 250 == 0) {
@@ -190,6 +208,12 @@ static void run_alloc(void)
         }
     }
     put_vec("alloc_sum", acc, n);
+#ifdef ATTOPT_STEP_COUNTER
+    put_str("alloc_count");
+    put_int((long)(count_sum / 2000ul));
+    put_int((long)count_max);
+    put_str("\n");
+#endif
 }
 #endif
 
@@ -202,7 +226,17 @@ static void run_nmpc(void)
     attopt_nmpc_initial_state(x);
     nmpc_reset();
     for (k = 0; k < ATTOPT_NMPC_DRIVER_STEPS; ++k) {
+#ifdef ATTOPT_STEP_COUNTER
+        {
+            const unsigned long c0 = at_counter();
+            rc = nmpc_step((at_real)k * (at_real)NMPC_DT, x, u, &out);
+            put_str("nmpc_count");
+            put_int((long)(at_counter() - c0));
+            put_str("\n");
+        }
+#else
         rc = nmpc_step((at_real)k * (at_real)NMPC_DT, x, u, &out);
+#endif
         put_vec("nmpc_u", u, NMPC_NU);
         put_str("nmpc_status");
         put_int(rc);
