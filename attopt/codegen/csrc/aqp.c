@@ -253,26 +253,35 @@ static int no_nan(const at_real *v, int len)
     return 1;
 }
 
-/* H = L L' (lower, row-major).  Returns 0 if H is not (numerically) positive definite. */
-static int chol_L(const at_real *H, int n, at_real *L)
+/* H = L L' (lower, row-major), by the right-looking (outer-product) form on U = L' in the
+ * scratch T (row j of U scales, then updates the rows below: contiguous, vectorisable loops;
+ * the same sequence of subtractions as the dot-product form), then L = U'.  Returns 0 if H is
+ * not (numerically) positive definite. */
+static int chol_L(const at_real *H, int n, at_real *L, at_real *T)
 {
     int i, j, k;
     at_real tr = AT_LIT(0.0);
     for (i = 0; i < n; ++i) tr += AT_FABS(H[(size_t)i * (size_t)n + (size_t)i]);
-    for (i = 0; i < n; ++i) {
-        const at_real *Li = L + (size_t)i * (size_t)n;
-        for (j = 0; j <= i; ++j) {
-            const at_real *Lj = L + (size_t)j * (size_t)n;
-            at_real v = H[(size_t)i * (size_t)n + (size_t)j];
-            for (k = 0; k < j; ++k) v -= Li[k] * Lj[k];
-            if (i == j) {
-                if (!(v > AT_LIT(100.0) * AT_EPS * tr / (at_real)n) || !AT_ISFINITE(v)) return 0;
-                L[(size_t)i * (size_t)n + (size_t)i] = AT_SQRT(v);
-            } else {
-                L[(size_t)i * (size_t)n + (size_t)j] = v / Lj[j];
-            }
+    for (i = 0; i < n; ++i)
+        for (j = i; j < n; ++j) T[(size_t)i * (size_t)n + (size_t)j] = H[(size_t)i * (size_t)n + (size_t)j];
+    for (j = 0; j < n; ++j) {
+        at_real *Uj = T + (size_t)j * (size_t)n;
+        const at_real v = Uj[j];
+        at_real d;
+        if (!(v > AT_LIT(100.0) * AT_EPS * tr / (at_real)n) || !AT_ISFINITE(v)) return 0;
+        d = AT_SQRT(v);
+        Uj[j] = d;
+        for (i = j + 1; i < n; ++i) Uj[i] = Uj[i] / d;
+        for (k = j + 1; k < n; ++k) {
+            at_real *Uk = T + (size_t)k * (size_t)n;
+            const at_real ujk = Uj[k];
+            if (ujk == AT_LIT(0.0)) continue;
+            for (i = k; i < n; ++i) Uk[i] -= ujk * Uj[i];
         }
     }
+    for (i = 0; i < n; ++i)
+        for (j = 0; j <= i; ++j)
+            L[(size_t)i * (size_t)n + (size_t)j] = T[(size_t)j * (size_t)n + (size_t)i];
     return 1;
 }
 
@@ -303,7 +312,7 @@ int aqp_factor(const at_real *H, int n, at_real *work)
     if (n < 1) return AQP_BAD_DIMENSION;
     for (i = 0; i < n * n; ++i)
         if (!AT_ISFINITE(H[i])) return AQP_NONFINITE_INPUT;
-    return chol_L(H, n, L) ? AQP_OK : AQP_NOT_CONVEX;
+    return chol_L(H, n, L, work) ? AQP_OK : AQP_NOT_CONVEX;
 }
 
 static void finish(const aqp_problem *P, const at_real *x, aqp_ws *w, aqp_info *info)
@@ -390,7 +399,7 @@ int aqp_solve(const aqp_problem *P, const aqp_settings *set, at_real *x, at_real
         if (P->ubA != 0 && P->ubA[i] <= -AT_INF) info->status = AQP_INFEASIBLE;
     }
     if (info->status != AQP_OK) return info->status;
-    if (!set->factored && !chol_L(P->H, n, w.L)) {
+    if (!set->factored && !chol_L(P->H, n, w.L, w.J)) {
         info->status = AQP_NOT_CONVEX;
         return info->status;
     }
