@@ -13,10 +13,11 @@ from attopt.campaign import schema as S
 from attopt.campaign.dispersions import Dispersion, draw_inertia, stream_key
 from attopt.campaign.paths import get_path, parse_path, set_path
 from attopt.campaign.spec import NOISE_STREAM, run_seed_sequence
-from attopt.dynamics.quaternion import quat_angle, quat_error
+from attopt.dynamics.quaternion import quat_angle, quat_error, quat_to_dcm
 from attopt.dynamics.rigid_body import RigidBodySpec
 from attopt.errors import SpecError
 from attopt.problem.yaml_io import read_yaml
+from attopt.sensors.base import small_rotation_quat
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = ROOT / "problems" / "campaign_single_axis_nominal.yaml"
@@ -256,20 +257,23 @@ def test_failure_items_and_onset():
 @given(moments=st.tuples(*[st.floats(0.5, 50.0)] * 3),
        frac=st.one_of(st.just(0.0), st.floats(1e-6, 0.8)),
        axes=st.one_of(st.just(0.0), st.floats(1e-6, 90.0)), seed=st.integers(0, 2 ** 32 - 1),
-       uniform=st.booleans())
-def test_dispersed_inertia_is_always_physical(moments, frac, axes, seed, uniform):
+       uniform=st.booleans(), tilt=st.tuples(*[st.floats(-3.0, 3.0)] * 3))
+def test_dispersed_inertia_is_always_physical(moments, frac, axes, seed, uniform, tilt):
     m = np.sort(moments)
     if m[0] + m[1] < m[2]:             # make the nominal physical
         m[2] = m[0] + m[1]
+    R = quat_to_dcm(small_rotation_quat(np.array(tilt)))     # a nominal with products
+    J0 = R @ np.diag(m) @ R.T
+    J0 = 0.5 * (J0 + J0.T)
     key = "moments_half_width_fraction" if uniform else "moments_sigma_fraction"
     model = S.InertiaModel(type="inertia", **{key: frac}, axes_rms_deg=axes)
     rng = np.random.default_rng(seed)
     for _ in range(5):
-        J, mom, phi = draw_inertia(np.diag(m), model, rng)
+        J, mom, phi = draw_inertia(J0, model, rng)
         assert np.array_equal(J, J.T)
         ev = np.linalg.eigvalsh(J)
         assert ev[0] > 0
-        assert ev[0] + ev[1] >= ev[2] * (1 - 1e-12)
+        assert ev[0] + ev[1] >= ev[2] * (1 - 1e-9)       # RigidBodySpec's tolerance
         np.testing.assert_allclose(np.sort(ev), np.sort(mom), rtol=1e-12, atol=1e-12)
         RigidBodySpec(J)                    # the project's own validation accepts it
 

@@ -119,9 +119,16 @@ def _principal(J: np.ndarray):
     return m, V
 
 
+PHYSICAL_RTOL = 1e-9
+"""Relative tolerance of the triangle inequality, that of :class:`RigidBodySpec` (a flat plate,
+``I1 + I2 = I3``, is physical; rounding must not make it otherwise)."""
+
+
 def _physical(m) -> bool:
-    return bool(np.all(m > 0) and m[0] + m[1] >= m[2] and m[1] + m[2] >= m[0]
-                and m[0] + m[2] >= m[1])
+    m = np.asarray(m, float)
+    k = 1 - PHYSICAL_RTOL
+    return bool(np.all(m > 0) and m[0] + m[1] >= m[2] * k and m[1] + m[2] >= m[0] * k
+                and m[0] + m[2] >= m[1] * k)
 
 
 def draw_inertia(J_nominal, model: S.InertiaModel, rng: np.random.Generator):
