@@ -31,6 +31,12 @@ from attopt.mpc.nmpc.spec import QPBackend
 __all__ = ["QPStep", "DenseEngine", "SparseEngine", "make_engine", "register_backend",
            "BACKENDS"]
 
+_dposv = None  # scipy.linalg.lapack.dposv, imported with the first DenseEngine
+_PRIMAL_TOL = 1e-12
+"""Primal tolerance of the working-set check (bounds and rows, absolute)."""
+_DUAL_TOL = 1e-12
+"""Multipliers of the guessed working set must have the right sign to this tolerance."""
+
 SCREEN = 0.25
 """Two-sided QP rows farther than this fraction of their range from both bounds at the
 linearisation point are left out of the DAQP set-up and checked after the solve (re-solved with
@@ -81,6 +87,10 @@ class DenseEngine:
         self._cold = np.zeros(c.n_v + m, dtype=np.int32)
         self._sense = None  # warm start: DAQP working set (1 upper active, 3 lower active)
         self._model = None
+        self._need_daqp = True  # the last QP was not solved by the working-set guess
+        global _dposv
+        if _dposv is None:
+            from scipy.linalg.lapack import dposv as _dposv
         N, nu, ns = form.N, form.n_u, form.n_s
         keep = c.keep
         nh, ncn = N * form.n_h, N * form.n_c
@@ -88,6 +98,10 @@ class DenseEngine:
         kh, kc, ks = (int(keep[:nh].sum()), int(keep[nh:nh + ncn].sum()),
                       int(keep[nh + ncn:].sum()))
         o = c.n_v
+        self._cold_guess = self._cold.copy()
+        self._cold_guess[N * nu:c.n_v] = 3  # every slack at its lower bound 0
+        self._z = np.zeros(form.n_x + 1)
+        self._z[0] = 1.0
         self._blocks = [(0, N * nu, nu), (N * nu, N * ns, ns), (o, kh, kh // N),
                         (o + kh, kc, kc // N), (o + kh + kc, ks, ks // N)]
 
@@ -107,13 +121,110 @@ class DenseEngine:
         """Forget the working set (cold start next)."""
         self._sense = None
 
+    def _guess_unconstrained(self, data, s):
+        """:meth:`_guess` for an empty working set: ``v = -H^-1 (g0 + Gx dx0)``."""
+        rhs = np.empty((data.H.shape[0], self.form.n_x + 1), order="F")
+        np.negative(data.g0, out=rhs[:, 0])
+        np.negative(data.Gx, out=rhs[:, 1:])
+        _, V, info = _dposv(data.H, rhs, lower=1, overwrite_a=0, overwrite_b=1)
+        if info != 0:
+            return None
+        R = data.L @ V
+        R[:, 1:] += data.E
+        T = np.concatenate([V, R], axis=0)
+        if not np.isfinite(T).all():
+            return None
+        tp = _PRIMAL_TOL
+        lo = np.concatenate([data.lbv - tp, data.lb0 - tp])
+        up = np.concatenate([data.ubv + tp, data.ub0 + tp])
+        return T, lo, up, np.zeros_like(s)
+
     def prepare(self, Xbar, Ubar, P):
         data = self.condenser.condense(Xbar, Ubar, P)  # NonFiniteError on NaN/Inf linearisations
         if not (np.isfinite(data.H).all() and np.isfinite(data.g0).all()):  # overflow
             raise NonFiniteError("the condensed QP is not finite")
         if self.backend is QPBackend.DAQP:
-            self._load(data, self._screen(data))
+            data.fast = self._guess(data)
+            if data.fast is None or self._need_daqp:  # DAQP set-up here, not in the feedback
+                self._load(data, self._screen(data))
         return data
+
+    # -- working-set guess: the QP solved in closed form on the shifted working set ----------
+    def _guess(self, data):
+        """The QP's solution on the guessed working set (that of the previous step, shifted by
+        one stage; cold: every slack at 0) as an affine function of ``z = [1, dx0]``, with
+        the KKT conditions of the full QP as bounds on affine functions of ``z``:
+        ``T z = [v; nu_A; lam_W; L v + E dx0]`` must lie in ``[lo, up]`` (primal
+        feasibility of every bound and row, signs of the multipliers of the active bounds
+        ``nu_A`` and rows ``lam_W``). When it does, ``v`` satisfies the full QP's KKT
+        conditions: it is the QP's (unique) solution. None when the reduced KKT system is
+        singular or ill-conditioned."""
+        n_v, nx = self.condenser.n_v, self.form.n_x
+        s = self._cold_guess if self._sense is None else self._sense
+        act, low = (s & 1).astype(bool), (s & 2).astype(bool)
+        ub_b = act[:n_v] & ~low[:n_v] & np.isfinite(data.ubv)
+        lb_b = act[:n_v] & low[:n_v] & np.isfinite(data.lbv)
+        ub_r = act[n_v:] & ~low[n_v:] & np.isfinite(data.ub0)
+        lb_r = act[n_v:] & low[n_v:] & np.isfinite(data.lb0) & ~ub_r
+        bnd = ub_b | lb_b
+        if not (bnd.any() or ub_r.any() or lb_r.any()):  # empty working set
+            return self._guess_unconstrained(data, s)
+        iF, iA, iW = np.flatnonzero(~bnd), np.flatnonzero(bnd), np.flatnonzero(ub_r | lb_r)
+        nF, nW, nz = iF.size, iW.size, nx + 1
+        H = data.H
+        vA = np.where(ub_b, data.ubv, data.lbv)[iA]
+        Gz = np.empty((n_v, nz))
+        Gz[:, 0], Gz[:, 1:] = data.g0, data.Gx
+        HF = H[iF]
+        rhs = np.empty((nF + nW, nz))
+        np.negative(Gz[iF], out=rhs[:nF])
+        rhs[:nF, 0] -= HF[:, iA] @ vA
+        if nF + nW == 0:
+            sol = lam = rhs
+        elif nW == 0:
+            c, sol, info = _dposv(HF[:, iF], rhs, lower=1, overwrite_a=1, overwrite_b=0)
+            if info != 0:
+                return None
+            lam = sol[nF:]
+        else:
+            LW = data.L[iW]
+            K = np.zeros((nF + nW, nF + nW))
+            K[:nF, :nF] = HF[:, iF]
+            K[nF:, :nF] = LW[:, iF]
+            K[:nF, nF:] = K[nF:, :nF].T
+            rhs[nF:, 0] = np.where(ub_r, data.ub0, data.lb0)[iW] - LW[:, iA] @ vA
+            np.negative(data.E[iW], out=rhs[nF:, 1:])
+            try:
+                sol = np.linalg.solve(K, rhs)
+            except np.linalg.LinAlgError:
+                return None
+            if not np.abs(K @ sol - rhs).max() <= 1e-9 * (1.0 + np.abs(rhs).max()):
+                return None
+            lam = sol[nF:]
+        V = np.zeros((n_v, nz))
+        V[iF] = sol[:nF]
+        V[iA, 0] = vA
+        nu = H[iA] @ V
+        nu += Gz[iA]
+        if nW:
+            nu += LW[:, iA].T @ lam
+        np.negative(nu, out=nu)
+        R = data.L @ V
+        R[:, 1:] += data.E
+        T = np.concatenate([V, nu, lam, R], axis=0)
+        if not np.isfinite(T).all():
+            return None
+        tp, td, inf = _PRIMAL_TOL, _DUAL_TOL, np.inf
+        eq_b, eq_r = (data.lbv == data.ubv)[iA], (data.lb0 == data.ub0)[iW]  # either sign
+        ubA, ubW = ub_b[iA], ub_r[iW]
+        lo = np.concatenate([data.lbv - tp, np.where(eq_b | ~ubA, -inf, -td),
+                             np.where(eq_r | ~ubW, -inf, -td), data.lb0 - tp])
+        up = np.concatenate([data.ubv + tp, np.where(eq_b | ubA, inf, td),
+                             np.where(eq_r | ubW, inf, td), data.ub0 + tp])
+        sense = np.zeros_like(s)
+        sense[:n_v][ub_b], sense[:n_v][lb_b] = 1, 3
+        sense[n_v:][ub_r], sense[n_v:][lb_r] = 1, 3
+        return T, lo, up, sense
 
     # -- DAQP: factorisation in the preparation, only g and the bounds in the feedback --------
     def _screen(self, data):
@@ -192,10 +303,23 @@ class DenseEngine:
     def feedback(self, data, dx0) -> QPStep:
         f = self.form
         N, nu, ns = f.N, f.n_u, f.n_s
-        g = data.g0 + data.Gx @ dx0
-        Edx = data.E @ dx0
-        v, ok, detail, it = self._solve(data, g, data.lb0 - Edx, data.ub0 - Edx)
-        v = np.asarray(v, float)
+        fast = getattr(data, "fast", None) if self.backend is QPBackend.DAQP else None
+        v = None
+        if fast is not None:  # the working-set guess, accepted when it meets the KKT conditions
+            T, lo, up, sense = fast
+            z = self._z
+            z[1:] = dx0
+            y = T @ z
+            if (y >= lo).all() and (y <= up).all():
+                v = y[:self.condenser.n_v]
+                ok, detail, it = True, "working set of the shifted plan (KKT verified)", 0
+                self._sense, self._need_daqp = sense, False
+        if v is None:
+            self._need_daqp = True
+            g = data.g0 + data.Gx @ dx0
+            Edx = data.E @ dx0
+            v, ok, detail, it = self._solve(data, g, data.lb0 - Edx, data.ub0 - Edx)
+            v = np.asarray(v, float)
         if ok and not np.all(np.isfinite(v)):
             ok, detail = False, detail + " (non-finite solution)"
         dU = v[:N * nu]

@@ -75,6 +75,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from attopt.mpc.nmpc.compiled import FastCall, compiled
+
 __all__ = ["RTIData", "prepare_function", "condensed_qp_function", "Condenser"]
 
 _VECTORS = frozenset({"d", "r", "ru", "h", "re", "c", "cs"})
@@ -184,73 +186,90 @@ class RTIData:
     G: np.ndarray  # (N+1, n_x, n_col)
     d_max: float
     viol: float
+    fast: object = None  # engine-specific data of the preparation (qp.DenseEngine)
 
 
 class Condenser:
-    """Numpy condensing of the stacked outputs of :func:`prepare_function` (module docstring,
-    steps 2-5). One packed SX call, one Python loop of N small products for ``G_k``."""
+    """Numpy condensing of the horizon linearisation (module docstring, steps 2-5).
+
+    One compiled call (:func:`prepare_function`'s stage and node functions mapped over the
+    horizon) returns, already in the layout of the products below, per stage ``[A_k, B_k,
+    d_k]``, the cost rows ``[R_k, 0, rr_k]`` of node k+1, the constraint rows ``[Hx_k, Hu_k,
+    h_k]`` and ``[Cx, 0, c; CSx, 0, cs]`` of node k+1 and ``2 Ru_k^T Ru_k``, ``2 Ru_k^T ru_k``
+    (the same quantities as ``prepare``, rearranged). With the augmented ``Gh_k = [G_k; S_k;
+    e_c]`` (``S_k`` selects the ``du_k`` columns, ``e_c`` the constant column) every product
+    is a batched matmul: ``G_{k+1} = [A_k, B_k, d_k] Gh_k`` (the one sequential loop, N
+    small products), ``M = [R, 0, rr] Gh``, ``L = [Cx, 0, c] Gh``; then one BLAS product
+    ``2 M[:, iU]^T M`` gives ``H_U - 2 blkdiag(Ru^T Ru)``, ``g_U - 2 Ru^T ru`` and ``G_U``."""
 
     def __init__(self, form, compile: bool = True):
         self.form = form
         f = prepare_function(form)
         self.prepare = f
-        N = form.N
-        if compile:  # same maths, C-compiled stage/node functions mapped over the horizon
-            from attopt.mpc.nmpc.compiled import compiled
-            st, nd = compiled(form.stage), compiled(form.node)
-            X, U, P = (ca.MX.sym(n, *f.size_in(i)) for i, n in enumerate(f.name_in()))
-            outs = list(st.map(N, "serial")(X[:, :N], U, P[:, :N], X[:, 1:]))
-            outs += list(nd.map(N, "serial")(X[:, 1:], P[:, 1:]))
-            ins = [X, U, P]
-        else:
-            ins = f.sx_in()
-            outs = f.call(ins)
-        from attopt.mpc.nmpc.compiled import FastCall
-        self._packed = FastCall(ca.Function("prepare_packed", ins,
-                                            [ca.vertcat(*[ca.vec(ca.densify(o)) for o in outs])]))
-        N, nx, nu = form.N, form.n_x, form.n_u
-        self._shapes = []
-        off = 0
-        for i in range(f.n_out()):
-            r, c = f.size_out(i)
-            self._shapes.append((off, r, c))
-            off += r * c
-        self.n_col = nx + N * nu + 1
-        self.n_v = N * nu + N * form.n_s
-        # bounds of the general rows and which to keep
+        N, nx, nu, nr = form.N, form.n_x, form.n_u, form.n_r
+        nh, nc_, ns = form.n_h, form.n_c, form.n_s
+        self._na = na = nx + nu + 1
+        # the stage/node pieces rearranged into the layouts used below (same SX expressions)
+        x, u, p, xn = (ca.SX.sym(n, *form.stage.size_in(i))
+                       for i, n in enumerate(form.stage.name_in()))
+        A, B, d, r, Rx, ru, Ru, h, Hx, Hu = form.stage(x, u, p, xn)
+        pn = ca.SX.sym("p_next", form.n_p)  # node k+1: x_next with p_{k+1}
+        re_, Rex, c, Cx, cs, CSx = form.node(xn, pn)
+        z_u = ca.SX(nr, nu)
+        rs_n, Rxs_n = form.stage(xn, u, pn, xn)[3:5]  # stage cost rows of node k+1 (no u)
+        rows_c = ca.vertcat(ca.horzcat(Cx, ca.SX(nc_, nu), c), ca.horzcat(CSx, ca.SX(ns, nu), cs))
+        per_stage = ca.Function("condense_stage", [x, u, p, xn, pn], [
+            ca.horzcat(A, B, d).T,                     # (na, nx)  -> row-major [A B d]
+            ca.horzcat(Rxs_n, z_u, rs_n).T,            # (na, nr)  cost rows of node k+1 < N
+            ca.horzcat(Rex, z_u, re_).T,               # (na, nr)  terminal rows of node k+1
+            ca.horzcat(Hx, Hu, h).T,                   # (na, nh)
+            rows_c.T,                                  # (na, nc + ns)
+            2 * Ru.T @ Ru, 2 * Ru.T @ ru])
+        X, U, P = (ca.MX.sym(n, *f.size_in(i)) for i, n in enumerate(f.name_in()))
+        fn = compiled(per_stage) if compile else per_stage
+        outs = fn.map(N, "serial")(X[:, :N], U, P[:, :N], X[:, 1:], P[:, 1:])
+        outs = [ca.vec(ca.densify(o)) for o in outs]
+        self._packed = FastCall(ca.Function("prepare_packed", [X, U, P], [ca.vertcat(*outs)]))
+        sizes = [na * nx, na * nr, na * nr, na * nh, na * (nc_ + ns), nu * nu, nu]
+        offs = np.cumsum([0] + [N * s for s in sizes])
+        self._sl = [slice(int(offs[i]), int(offs[i + 1])) for i in range(len(sizes))]
+        self.n_col = ncol = nx + N * nu + 1
+        self.n_v = n_v = N * nu + N * ns
         lo, up = self._row_bounds(form)
-        self.keep = self._keep_mask(form)
-        self.lo, self.up = lo[self.keep], up[self.keep]
+        self.keep = keep = self._keep_mask(form)
+        self.lo, self.up = lo[keep], up[keep]
         self.iX = slice(0, nx)
         self.iU = slice(nx, nx + N * nu)
-        ns = form.n_s
-        self._slack_rows = np.zeros((N * ns, N * ns))
-        self._slack_rows[np.arange(N * ns), np.arange(N * ns)] = -1.0
-        self._Hs = 2 * form.eps * np.eye(N * ns)
-        self._gs = np.full(N * ns, form.rho)
-        nu = form.n_u
-        # block-diagonal index of the input blocks of H_U, and (stage, row, col) of E_k(B_k)
-        kk, ii, jj = np.meshgrid(np.arange(N), np.arange(nu), np.arange(nu), indexing="ij")
-        self._bd = (kk * nu + ii, kk * nu + jj)
-        self._lo_hc = np.concatenate([np.tile(form.h_lo, N), np.tile(form.c_lo, N)])
-        self._up_hc = np.concatenate([np.tile(form.h_up, N), np.tile(form.c_up, N)])
-        self._u_lo, self._u_up = np.tile(form.u_lo, N), np.tile(form.u_up, N)
-        # augmented recursion buffer: Gh[k] = [G_k; S_k; e_c] with the constant selector rows
-        # S_k (du_k columns) and e_c (constant column), so that G_{k+1} = [A_k, B_k, d_k] Gh[k]
-        self._Gh0 = np.zeros((N + 1, nx + nu + 1, self.n_col))
+        # docstring row order [h (k=0..N-1); c (k=1..N); cs (k=1..N)] -> rows of the batched
+        # products: Lh (N*nh) then the node rows Lcs (N*(nc+ns), node-major [c; cs] per node)
+        order = list(range(N * nh))
+        order += [N * nh + k * (nc_ + ns) + j for k in range(N) for j in range(nc_)]
+        order += [N * nh + k * (nc_ + ns) + nc_ + j for k in range(N) for j in range(ns)]
+        self._rows = np.asarray(order, dtype=np.intp)[keep]
+        m = self._rows.size
+        # augmented recursion buffer: Gh[k] = [G_k; S_k; e_c]
+        self._Gh0 = np.zeros((N + 1, na, ncol))
         self._Gh0[0, :nx, :nx] = np.eye(nx)
         for k in range(N + 1):
             if k < N:
                 self._Gh0[k, nx:nx + nu, nx + k * nu:nx + (k + 1) * nu] = np.eye(nu)
             self._Gh0[k, -1, -1] = 1.0
-        self._n_hc = N * (form.n_h + form.n_c)
+        self._Hs = 2 * form.eps * np.eye(N * ns)
+        self._gs = np.full(N * ns, form.rho)
+        self._n_hc = N * (nh + nc_)
+        kh = keep[:self._n_hc]
+        self._n_hc_kept = int(kh.sum())
+        lo_hc, up_hc = lo[:self._n_hc][kh], up[:self._n_hc][kh]
+        self._lo_hc_kept, self._up_hc_kept = lo_hc, up_hc
+        full = np.zeros((N * (nh + nc_) + N * ns, N * ns))
+        full[N * (nh + nc_):] = -np.eye(N * ns)
+        self._slack_rows_kept = full[keep]
+        self._u_lo, self._u_up = np.tile(form.u_lo, N), np.tile(form.u_up, N)
         self._slack0 = np.zeros(N * ns)
         self._slack_inf = np.full(N * ns, np.inf)
-        kh = self.keep[:self._n_hc]
-        self._n_hc_kept = int(kh.sum())
-        self._lo_hc_kept, self._up_hc_kept = self._lo_hc[kh], self._up_hc[kh]
-        full = np.vstack([np.zeros((self._n_hc, N * ns)), self._slack_rows])
-        self._slack_rows_kept = full[self.keep]
+        self._m = m
+        # writable view of the N diagonal nu x nu blocks of H (H is C-contiguous n_v x n_v)
+        self._bd_strides = (8 * (nu * n_v + nu), 8 * n_v, 8)
 
     @staticmethod
     def _row_bounds(form):
@@ -269,88 +288,86 @@ class Condenser:
         return np.isfinite(lo) | np.isfinite(up)
 
     def evaluate(self, Xbar, Ubar, P):
-        """Stacked linearisations as a dict of (N, rows, cols) arrays (names of
-        :func:`prepare_function`)."""
-        flat = self._packed(Xbar.T, Ubar.T, P.T)[0]
-        if not np.isfinite(flat).all():
-            from attopt.errors import NonFiniteError
-            raise NonFiniteError("the model produced non-finite values in the preparation")
+        """Stacked linearisations of :func:`prepare_function` as a dict of (N, rows, cols)
+        arrays (names of ``prepare``; vectors as (N, rows)). For inspection: :meth:`condense`
+        uses the compiled rearranged call directly."""
+        o = dict(zip(self.prepare.name_out(), self.prepare(Xbar.T, Ubar.T, P.T)))
         N = self.form.N
-        names = self.prepare.name_out()
         out = {}
-        for i, nm in enumerate(names):
-            off, r, c = self._shapes[i]
-            a = flat[off:off + r * c]
-            if nm in _VECTORS:  # vectors: (r, N) column-major -> (N, r)
-                out[nm] = a.reshape(N, r)
-            else:  # matrices: (r, N * m) -> (N, r, m)
-                m = c // N
-                out[nm] = a.reshape(N, m, r).transpose(0, 2, 1)
+        for nm, v in o.items():
+            a = np.asarray(v)
+            if nm in _VECTORS:
+                out[nm] = a.T.copy()
+            else:
+                m = a.shape[1] // N
+                out[nm] = a.reshape(a.shape[0], N, m).transpose(1, 0, 2).copy()
         return out
 
     def condense(self, Xbar, Ubar, P) -> RTIData:
         """Preparation steps 1-5 of the module docstring at the linearisation point."""
         f = self.form
-        N, nx, nu, ns = f.N, f.n_x, f.n_u, f.n_s
-        o = self.evaluate(Xbar, Ubar, P)
-        nc = self.n_col
-        Gh = self._Gh0.copy()
-        A, B, d = o["A"], o["B"], o["d"]
-        At = np.concatenate([A, B, d[:, :, None]], axis=2)  # [A_k, B_k, d_k]
-        for k in range(N):  # G_{k+1} = A_k G_k + [0, E_k(B_k), d_k]
-            np.matmul(At[k], Gh[k], out=Gh[k + 1, :nx])
+        N, nx, nu, ns, nr = f.N, f.n_x, f.n_u, f.n_s, f.n_r
+        na, n_v, ncol, NU = self._na, self.n_v, self.n_col, N * f.n_u
+        flat = self._packed(Xbar.T, Ubar.T, P.T)[0]
+        if not np.isfinite(flat).all():
+            from attopt.errors import NonFiniteError
+            raise NonFiniteError("the model produced non-finite values in the preparation")
+        sl = self._sl
+        At = flat[sl[0]].reshape(N, nx, na)        # [A_k, B_k, d_k]
+        Gh = np.empty_like(self._Gh0)  # [G_k; S_k; e_c]: G_0 and the selector rows constant
+        Gh[0, :nx] = self._Gh0[0, :nx]
+        Gh[:, nx:] = self._Gh0[:, nx:]
         G = Gh[:, :nx]
-        # cost rows at nodes 1..N
-        R = np.concatenate([o["Rx"][1:], o["Rex"][-1:]], axis=0)  # (N, n_r, nx)
-        rr = np.concatenate([o["r"][1:], o["re"][-1:]], axis=0)   # (N, n_r)
-        Mk = R @ G[1:]
-        Mk[:, :, -1] += rr
-        M = Mk.reshape(N * f.n_r, nc)
-        Q = M.T @ M
-        Ru, ru = o["Ru"], o["ru"]
-        NU = N * nu
-        H = np.zeros((self.n_v, self.n_v))
-        H[:NU, :NU] = 2 * Q[self.iU, self.iU]
-        H[self._bd] += 2 * np.matmul(np.swapaxes(Ru, 1, 2), Ru)
-        gU = 2 * Q[self.iU, -1] + 2 * np.einsum("kji,kj->ki", Ru, ru).ravel()
+        for k in range(N):  # G_{k+1} = A_k G_k + [0, E_k(B_k), d_k]
+            np.matmul(At[k], Gh[k], out=G[k + 1])
+        Rt = flat[sl[1]].reshape(N, nr, na).copy()
+        Rt[-1] = flat[sl[2]].reshape(N, nr, na)[-1]  # terminal rows at node N
+        M = np.matmul(Rt, Gh[1:]).reshape(N * nr, ncol)
+        MU = M[:, nx:nx + NU]
+        QU = MU.T @ M  # (NU, ncol): [G_U/2 | H_U/2 - RtR | . | g_U/2 - Rtr]
+        QU *= 2.0
+        H = np.zeros((n_v, n_v))
+        H[:NU, :NU] = QU[:, nx:nx + NU]
+        np.lib.stride_tricks.as_strided(H, (N, nu, nu), self._bd_strides)[...] += \
+            flat[sl[5]].reshape(N, nu, nu)
+        g0 = np.empty(n_v)
+        np.add(QU[:, -1], flat[sl[6]], out=g0[:NU])
+        Gx = np.zeros((n_v, nx))
+        Gx[:NU] = QU[:, :nx]
         if ns:
             H[NU:, NU:] = self._Hs
-        g0 = np.concatenate([gU, self._gs])
-        Gx = np.zeros((self.n_v, nx))
-        Gx[:NU] = 2 * Q[self.iU, self.iX]
+            g0[NU:] = self._gs
         # general rows
-        rows = []
+        parts = []
         if f.n_h:
-            Lh = o["Hx"] @ G[:N]
-            Hu = o["Hu"]
-            for k in range(N):
-                Lh[k, :, nx + k * nu:nx + (k + 1) * nu] += Hu[k]
-            Lh[:, :, -1] += o["h"]
-            rows.append(Lh.reshape(N * f.n_h, nc))
-        if f.n_c:
-            Lc = o["Cx"] @ G[1:]
-            Lc[:, :, -1] += o["c"]
-            rows.append(Lc.reshape(N * f.n_c, nc))
-        if ns:
-            Ls = o["CSx"] @ G[1:]
-            Ls[:, :, -1] += o["cs"]
-            rows.append(Ls.reshape(N * ns, nc))
-        Lfull = (np.concatenate(rows, axis=0) if len(rows) > 1 else rows[0]) if rows \
-            else np.zeros((0, nc))
-        Lfull = Lfull[self.keep]
-        Lv = np.zeros((Lfull.shape[0], self.n_v))
-        Lv[:, :NU] = Lfull[:, self.iU]
+            parts.append(np.matmul(flat[sl[3]].reshape(N, f.n_h, na), Gh[:N]).reshape(-1, ncol))
+        if f.n_c or ns:
+            parts.append(np.matmul(flat[sl[4]].reshape(N, f.n_c + ns, na),
+                                   Gh[1:]).reshape(-1, ncol))
+        if parts:
+            Lall = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=0)
+            Lfull = Lall[self._rows]
+        else:
+            Lfull = np.zeros((0, ncol))
+        Lv = np.empty((self._m, n_v))
+        Lv[:, :NU] = Lfull[:, nx:nx + NU]
         if ns:
             Lv[:, NU:] = self._slack_rows_kept
         lval = Lfull[:, -1]
         # hard violation at the linearisation point (each row's constant = its value at z)
         hv = lval[:self._n_hc_kept]
-        lb_u = self._u_lo - Ubar.ravel()
-        ub_u = self._u_up - Ubar.ravel()
-        viol = max(0.0, float(np.concatenate([self._lo_hc_kept - hv, hv - self._up_hc_kept,
-                                              -ub_u, lb_u]).max()))
-        return RTIData(
-            H=H, g0=g0, Gx=Gx, L=Lv, lb0=self.lo - lval, ub0=self.up - lval,
-            E=np.ascontiguousarray(Lfull[:, self.iX]),
-            lbv=np.concatenate([lb_u, self._slack0]), ubv=np.concatenate([ub_u, self._slack_inf]),
-            G=G, d_max=float(np.max(np.abs(d), initial=0.0)), viol=viol)
+        ub = Ubar.ravel()
+        lb_u = self._u_lo - ub
+        ub_u = self._u_up - ub
+        viol = max(0.0, float((self._lo_hc_kept - hv).max(initial=0.0)),
+                   float((hv - self._up_hc_kept).max(initial=0.0)),
+                   float((-ub_u).max(initial=0.0)), float(lb_u.max(initial=0.0)))
+        d_max = float(np.abs(At[:, :, -1]).max(initial=0.0))
+        if ns:
+            lbv, ubv = np.concatenate([lb_u, self._slack0]), np.concatenate([ub_u,
+                                                                            self._slack_inf])
+        else:
+            lbv, ubv = lb_u, ub_u
+        return RTIData(H=H, g0=g0, Gx=Gx, L=Lv, lb0=self.lo - lval, ub0=self.up - lval,
+                       E=np.ascontiguousarray(Lfull[:, :nx]), lbv=lbv, ubv=ubv, G=G,
+                       d_max=d_max, viol=viol)
