@@ -1,5 +1,12 @@
 """C code generation from attopt's symbolic models, as an explicit, testable step.
 
+Flight code (``attopt codegen``, ``docs/codegen.md``): :mod:`.flight` (file -> verified folder),
+:mod:`.emit` (folder writer, host / Cortex-M7 builds, QEMU runs), :mod:`.nmpc_c` (the NMPC's
+CasADi pieces + ``csrc/nmpc.c``), :mod:`.nmpc_backend` (``NMPC(..., backend="c")``),
+:mod:`.allocator`, :mod:`.mekf`, :mod:`.qp` (ctypes twins of ``csrc/alloc.c``, ``csrc/mekf.c``,
+``csrc/aqp.c``), :mod:`.build` (compiler, strict flags, cached builds). The hand-written C lives
+in ``csrc/``.
+
 ``generate(fn, out_dir) -> Path`` writes plain C (no dynamic memory: CasADi's generated code
 works on caller-provided work arrays) for one or more ``casadi.Function`` objects into
 ``out_dir`` -- never into the current directory -- deterministically (the same functions give
