@@ -3,7 +3,9 @@
 # nominal inertia and its bang-bang torque history flown open loop on each drawn spacecraft.
 # The figures say how far the open-loop slew misses the target when the inertia is off by its
 # uncertainty (principal moments 3 % 1-sigma, principal axes 1 deg RMS), i.e. what the
-# closed-loop controller has to take out at the end of the manoeuvre.
+# closed-loop controller has to take out at the end of the manoeuvre. 100 runs (seed 1993):
+# miss 8.8 deg mean, 7.5 deg median, 26.9 deg worst, residual rate 0.89 deg/s mean -- the
+# requirements below fail, which is the point: an open-loop optimal slew needs feedback.
 # Run:  attopt campaign problems/campaign_b1b_open_loop.yaml --out out/mc_b1b
 name: b1b_open_loop_inertia
 description: B1b optimal slew flown open loop on dispersed inertias
