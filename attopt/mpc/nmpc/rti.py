@@ -268,8 +268,10 @@ class Condenser:
         self._slack0 = np.zeros(N * ns)
         self._slack_inf = np.full(N * ns, np.inf)
         self._m = m
-        # writable view of the N diagonal nu x nu blocks of H (H is C-contiguous n_v x n_v)
-        self._bd_strides = (8 * (nu * n_v + nu), 8 * n_v, 8)
+        # flat indices in H (C order) of the N diagonal nu x nu blocks, in the order of the
+        # compiled 2 Ru^T Ru outputs (column-major per block; the blocks are symmetric)
+        kk, jj, ii = np.meshgrid(np.arange(N), np.arange(nu), np.arange(nu), indexing="ij")
+        self._bd = ((kk * nu + ii) * n_v + kk * nu + jj).ravel()
 
     @staticmethod
     def _row_bounds(form):
@@ -328,8 +330,8 @@ class Condenser:
         QU *= 2.0
         H = np.zeros((n_v, n_v))
         H[:NU, :NU] = QU[:, nx:nx + NU]
-        np.lib.stride_tricks.as_strided(H, (N, nu, nu), self._bd_strides)[...] += \
-            flat[sl[5]].reshape(N, nu, nu)
+        Hf = H.reshape(-1)
+        Hf[self._bd] += flat[sl[5]]
         g0 = np.empty(n_v)
         np.add(QU[:, -1], flat[sl[6]], out=g0[:NU])
         Gx = np.zeros((n_v, nx))
