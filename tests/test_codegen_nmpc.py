@@ -56,8 +56,9 @@ def test_b2_closed_loop_c_backend_and_c_step_equal_python(b2):
     x0 = np.r_[0, 0, 0, 1.0, np.zeros(7)]
     U, X = _loop([lambda t, x: py.step(t, x).u, lambda t, x: cb.step(t, x).u, c_step],
                  truth, B2_STEPS, x0)
-    assert np.max(np.abs(U[1] - U[0])) <= 1e-9
-    assert np.max(np.abs(U[2] - U[0])) <= 1e-9
+    d1, d2 = np.abs(U[1] - U[0]), np.abs(U[2] - U[0])
+    assert d1.max() <= 1e-9, (d1.max(), np.unravel_index(d1.argmax(), d1.shape))
+    assert d2.max() <= 1e-9, (d2.max(), np.unravel_index(d2.argmax(), d2.shape))
     assert np.max(np.abs(X[2] - X[0])) <= 1e-9
     assert set(statuses) == {"solved"} and py.n_fallbacks == cb.n_fallbacks == 0
     # the loop did the manoeuvre (60 deg in ~20 s) and the inputs saturated at the start
