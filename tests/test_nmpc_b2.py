@@ -14,7 +14,7 @@ from attopt.mpc.nmpc.qp import make_engine
 
 def _independent_ocp_first_input(x0, q_ref, N=20, dt=0.5):
     """B2's open-loop OCP written from the benchmark text alone (own dynamics, own RK4, own
-    error quaternion), solved by IPOPT to 1e-12."""
+    error quaternion), solved by IPOPT to 1e-12: the optimal inputs (N, 4)."""
     J, A = ca.DM(B2_INERTIA), ca.DM(B2_AXES)
 
     def f(x, u):
@@ -54,7 +54,7 @@ def _independent_ocp_first_input(x0, q_ref, N=20, dt=0.5):
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "tol": 1e-12,
                                                  "acceptable_tol": 1e-12, "sb": "yes"})
     sol = opti.solve()
-    return np.asarray(sol.value(U))[:, 0]
+    return np.asarray(sol.value(U)).T  # (N, 4)
 
 
 def _x0_mid_manoeuvre():
@@ -68,12 +68,18 @@ def _x0_mid_manoeuvre():
 @pytest.mark.parametrize("start", ["rest", "moving"])
 def test_converged_first_step_equals_independent_ipopt(solver, start):
     x0 = np.r_[0, 0, 0, 1.0, np.zeros(7)] if start == "rest" else _x0_mid_manoeuvre()
-    u_ref = _independent_ocp_first_input(x0, b2_target())
+    U_ref = _independent_ocp_first_input(x0, b2_target())
     ctl = NMPC(b2_plant(), b2_spec(solver=solver, tolerance=1e-11, max_iterations=200),
                AttitudeReference(b2_target()))
     res = ctl.step(0.0, x0)
     assert res.ok, res.detail
-    np.testing.assert_allclose(res.u, u_ref, atol=1e-6)
+    np.testing.assert_allclose(res.u, U_ref[0], atol=1e-6)
+    # the whole planned input sequence, including the unsaturated tail (not only the box)
+    np.testing.assert_allclose(res.u_pred, U_ref, atol=1e-6)
+    # not only the box: the sequence switches sign (bang-bang from rest) or leaves the bounds
+    assert np.any(np.diff(np.sign(U_ref), axis=0) != 0)
+    if start == "moving":
+        assert np.sum(np.abs(U_ref) < 0.099) >= 10, np.abs(U_ref).round(3)
 
 
 def _closed_loop(spec, steps=120):
@@ -100,16 +106,42 @@ def _closed_loop(spec, steps=120):
 
 
 def test_rti_closed_loop_matches_converged():
-    """Issue 7 item 4: same settle time (+-0.1 s) and sum|u|^2 dt within 0.1 %."""
+    """Issue 7 item 4: same settle time (+-0.1 s) and sum|u|^2 dt within 0.1 %, and both at
+    the issue's reference figures for B2 (settle ~20.15 s, sum|u|^2 dt ~0.578, stated to three
+    digits there)."""
     s_c, e_c, u_c, ctl_c = _closed_loop(b2_spec(solver=NMPCSolver.SQP_GAUSS_NEWTON))
     s_r, e_r, u_r, ctl_r = _closed_loop(b2_spec(solver=NMPCSolver.RTI))
     assert ctl_c.n_fallbacks == 0 and ctl_r.n_fallbacks == 0
     assert abs(s_c - s_r) <= 0.1 + 1e-9
     assert abs(e_r - e_c) <= 1e-3 * e_c
-    # at convergence (last 40 steps) the inputs coincide
-    np.testing.assert_allclose(u_r[-40:], u_c[-40:], atol=1e-6)
-    # the saturated start is identical too (both at the bounds)
-    np.testing.assert_allclose(u_r[0], u_c[0], atol=1e-9)
+    assert abs(s_c - 20.15) <= 0.1 + 1e-9
+    assert abs(e_c - 0.578) <= 5e-4
+    # the loops differ where they should: the RTI is one iteration per step, so during the
+    # unsaturated manoeuvre its inputs are close to, not equal to, the converged ones
+    mid = slice(12, 40)
+    assert np.max(np.abs(u_r[mid] - u_c[mid])) < 1e-3
+    assert np.max(np.abs(u_c[mid])) > 1e-2
+
+
+def test_rti_iterated_at_one_state_converges_to_ipopt():
+    """'RTI and converged agree at convergence': the RTI step repeated at the same time and
+    state (each repetition re-linearises at the previous step's full step, no shift) reaches
+    IPOPT's solution of the NLP (a different algorithm on the same OCP)."""
+    x0 = _x0_mid_manoeuvre()
+    ctl = NMPC(b2_plant(), b2_spec(), AttitudeReference(b2_target()))
+    first = ctl.step(0.0, x0)
+    for _ in range(15):
+        r = ctl.step(0.0, x0)
+    ipopt = NMPC(b2_plant(), b2_spec(solver=NMPCSolver.IPOPT, tolerance=1e-11,
+                                     max_iterations=200), AttitudeReference(b2_target()))
+    ref = ipopt.step(0.0, x0)
+    assert r.ok and ref.ok
+    # 1e-6 as in the issue: IPOPT relaxes the input bounds by 1e-8 (bound_relax_factor), which
+    # moves the unsaturated inputs by ~2.5e-7 on this problem
+    np.testing.assert_allclose(r.u_pred, ref.u_pred, atol=1e-6)
+    np.testing.assert_allclose(r.x_pred, ref.x_pred, atol=1e-6)
+    assert r.kkt_residual < 1e-8
+    assert np.max(np.abs(first.u_pred - ref.u_pred)) > 1e-5  # one iteration is not enough
 
 
 @pytest.mark.parametrize("backend", [QPBackend.QPSOLVERS, QPBackend.HPIPM, QPBackend.OSQP])
@@ -188,3 +220,89 @@ def test_screened_rows_are_added_back_when_violated(monkeypatch):
     assert eng._model[1].size > 0  # rows were added back
     np.testing.assert_allclose(got.dU, ref.dU, atol=1e-7)
     assert np.max(np.abs(got.dX[:, 7:])) > 0.249  # the momentum bound binds
+
+
+def _qp_objective_and_violation(data, dx0, dU, s):
+    v = np.r_[dU.ravel(), s.ravel()]
+    g = data.g0 + data.Gx @ dx0
+    Lv, Edx = data.L @ v, data.E @ dx0
+    viol = max(np.max(v - data.ubv, initial=0.0), np.max(data.lbv - v, initial=0.0),
+               np.max(Lv - (data.ub0 - Edx), initial=0.0),
+               np.max((data.lb0 - Edx) - Lv, initial=0.0))
+    return 0.5 * v @ data.H @ v + g @ v, viol
+
+
+def test_working_set_guess_solves_the_qp_or_is_refused():
+    """The DAQP engine's closed-form solve on the shifted working set, along a closed loop whose
+    QPs have saturated inputs and binding wheel-momentum rows (0.25 N m s): every accepted
+    solution is feasible and no worse than qpsolvers' DAQP on the same QP (an independent
+    solve); the guess is used with active bounds, with active rows, and is refused (DAQP
+    then) when the working set changes."""
+    import dataclasses
+    import attopt.mpc.nmpc.qp as qp
+    from attopt.actuators.wheels import WheelArraySpec, wheel_part
+    from attopt.dynamics.plant import assemble_plant
+    from attopt.dynamics.rigid_body import RigidBodySpec
+    wheels = WheelArraySpec(axes_B=B2_AXES, spin_inertia_kg_m2=0.01, max_torque_Nm=0.1,
+                            max_momentum_Nms=0.25)
+    plant = assemble_plant(RigidBodySpec(B2_INERTIA), [wheel_part(wheels)])
+    spec = dataclasses.replace(b2_spec(), horizon_intervals=10)
+    ctl = NMPC(plant, spec, AttitudeReference(b2_target()))
+    ref_eng = make_engine(ctl.formulation, spec, QPBackend.QPSOLVERS)
+    eng = ctl.backend
+    seen = {"bounds": 0, "rows": 0, "refused": 0}
+    orig = qp.DenseEngine.feedback
+
+    def checked(self, data, dx0):
+        res = orig(self, data, dx0)
+        if self is not eng:
+            return res
+        if res.detail.startswith("working set"):
+            T, lo, up, sense = data.fast
+            n_v = self.condenser.n_v
+            seen["bounds"] += bool(np.any(sense[:n_v] & 1))
+            seen["rows"] += bool(np.any(sense[n_v:] & 1))
+            ref = ref_eng._solve(data, data.g0 + data.Gx @ dx0, data.lb0 - data.E @ dx0,
+                                 data.ub0 - data.E @ dx0)
+            assert ref[1]
+            N, nu = self.form.N, self.form.n_u
+            f_ref, v_ref = _qp_objective_and_violation(data, dx0, ref[0][:N * nu],
+                                                       ref[0][N * nu:])
+            f, viol = _qp_objective_and_violation(data, dx0, res.dU, res.s)
+            assert viol <= 1e-11
+            assert f <= f_ref + 1e-10 * (1 + abs(f_ref))
+            np.testing.assert_allclose(res.dU.ravel(), ref[0][:N * nu], atol=1e-5)
+        elif res.ok:
+            seen["refused"] += data.fast is not None
+        return res
+
+    sim = rk4_step_function(plant.ode, 10)
+    x = np.r_[0, 0, 0, 1.0, np.zeros(7)]
+    try:
+        qp.DenseEngine.feedback = checked
+        for k in range(50):
+            r = ctl.step(0.5 * k, x)
+            assert r.ok
+            x = np.asarray(sim(x, r.u, 0.5 * k, 0.5)).ravel()
+    finally:
+        qp.DenseEngine.feedback = orig
+    assert seen["bounds"] >= 3 and seen["rows"] >= 3 and seen["refused"] >= 1, seen
+
+
+def test_wrong_working_set_is_refused():
+    """A working set that is wrong (every input at its upper bound) fails the KKT check: the
+    QP goes to DAQP and the solution is the same as from a cold start."""
+    ctl = NMPC(b2_plant(), b2_spec(), AttitudeReference(b2_target()))
+    x = _x0_mid_manoeuvre()
+    ctl._init_guess(0.0, x)
+    X, U, P = ctl._Xbar, ctl._Ubar, ctl._params(0.0)
+    eng = make_engine(ctl.formulation, b2_spec(), QPBackend.DAQP)
+    cold = eng.feedback(eng.prepare(X, U, P), np.zeros(11))
+    eng.reset_warm_start()
+    eng._sense = np.zeros_like(eng._cold)
+    eng._sense[:80] = 1  # all 80 input steps "at the upper bound"
+    data = eng.prepare(X, U, P)
+    assert data.fast is not None
+    got = eng.feedback(data, np.zeros(11))
+    assert got.ok and got.detail.startswith("daqp")
+    np.testing.assert_allclose(got.dU, cold.dU, atol=1e-9)
