@@ -59,7 +59,8 @@ def _unit_of(name: str) -> str:
     """The unit of a run figure from its name's suffix (``_deg_s`` -> ``deg/s``, ``_s`` ->
     ``s``, ...; ``-`` when dimensionless)."""
     for suffix, unit in (("_deg_s", "deg/s"), ("_deg_h", "deg/h"), ("_arcsec", "arcsec"),
-                         ("_deg", "deg"), ("_s", "s"), ("_fraction", "-")):
+                         ("_deg", "deg"), ("_Nms", "N m s"), ("_Nm", "N m"), ("_s", "s"),
+                         ("_fraction", "-")):
         if name.endswith(suffix):
             return unit
     return "-"
