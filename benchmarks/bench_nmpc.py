@@ -9,7 +9,8 @@ Any engine registered with :func:`attopt.mpc.nmpc.register_backend` (e.g. the ge
 is run too.
 
 Figures per option: per-step wall time of ``step`` (median / p99 / max / min, us; on a shared
-machine the minimum is the closest to an idle machine's typical step) and CPU time (median), RTI
+machine the minimum is the closest to an idle machine's typical step) and process CPU time
+(median / p99 / min: not counting the time the process waits for a core), RTI
 feedback (latency) and preparation medians, iterations per step, final attitude error (deg),
 time after which the error stays below 0.1 deg (s, on the plant's 0.05 s grid), sum |u|^2 dt
 (N^2 m^2 s), max |h_w| (N m s), fallbacks; speed-up against do-mpc.
@@ -141,11 +142,11 @@ def closed_loop(ctl, repeat=1):
         errs, energy, hmax = [], 0.0, 0.0
         for k in range(B2_STEPS):
             t = k * DT
-            c0, w0 = time.process_time(), time.perf_counter()
+            c0, w0 = time.process_time_ns(), time.perf_counter_ns()
             u, it, tf, tp = ctl.step(t, x)
-            w1, c1 = time.perf_counter(), time.process_time()
-            wall.append(w1 - w0)
-            cpu.append(c1 - c0)
+            w1, c1 = time.perf_counter_ns(), time.process_time_ns()
+            wall.append(1e-9 * (w1 - w0))
+            cpu.append(1e-9 * (c1 - c0))
             fb.append(tf)
             prep.append(tp)
             its.append(it)
@@ -163,6 +164,7 @@ def closed_loop(ctl, repeat=1):
     return {
         "median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
         "max_us": float(np.max(us)), "min_us": float(np.min(us)), "cpu_median_us": float(1e6 * np.median(cpu)),
+        "cpu_p99_us": float(1e6 * np.percentile(cpu, 99)), "cpu_min_us": float(1e6 * np.min(cpu)),
         "feedback_median_us": float(1e6 * np.nanmedian(fb)) if np.any(np.isfinite(fb)) else np.nan,
         "prep_median_us": float(1e6 * np.nanmedian(prep)) if np.any(np.isfinite(prep)) else np.nan,
         "iters_mean": float(np.mean(its)), "iters_max": int(np.max(its)),
@@ -201,6 +203,7 @@ def main(argv=None):
     if not a.skip_dompc:
         options.append(("do-mpc (IPOPT, same model)", _DoMPC, 1))
     rows = []
+    load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     for name, make, rep in options:
         t0 = time.perf_counter()
         ctl = make()
@@ -211,10 +214,11 @@ def main(argv=None):
         print(f"  done: {name} ({build:.1f} s build, {rep} x {B2_STEPS} steps)", flush=True)
     ref = next((r for r in rows if r["name"].startswith("do-mpc")), None)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"load average at the start {load0:.2f}")
     print(f"\nB2 RW4-NMPC, {B2_STEPS} steps of {DT} s, N = 20; load average {load:.2f} on "
           f"{os.cpu_count()} cores (shared machine: wall times are pessimistic)")
     hdr = (f"{'option':32s} {'med us':>9s} {'p99 us':>9s} {'max us':>9s} {'min us':>8s} "
-           f"{'cpu us':>8s} "
+           f"{'cpu med':>8s} {'cpu p99':>8s} {'cpu min':>8s} "
            f"{'fb us':>7s} {'prep us':>8s} {'it/step':>7s} {'err deg':>9s} {'settle s':>8s} "
            f"{'sum u2 dt':>10s} {'max|hw|':>8s} {'fb':>3s} {'x do-mpc':>8s}")
     print(hdr)
@@ -222,7 +226,8 @@ def main(argv=None):
     for r in rows:
         sp = ref["median_us"] / r["median_us"] if ref else float("nan")
         print(f"{r['name']:32s} {r['median_us']:9.0f} {r['p99_us']:9.0f} {r['max_us']:9.0f} "
-              f"{r['min_us']:8.0f} {r['cpu_median_us']:8.0f} {r['feedback_median_us']:7.0f} "
+              f"{r['min_us']:8.0f} {r['cpu_median_us']:8.0f} {r['cpu_p99_us']:8.0f} "
+              f"{r['cpu_min_us']:8.0f} {r['feedback_median_us']:7.0f} "
               f"{r['prep_median_us']:8.0f} {r['iters_mean']:7.2f} {r['final_err_deg']:9.2e} "
               f"{r['settle_s']:8.2f} {r['energy']:10.6f} {r['hmax']:8.4f} {r['fallbacks']:3d} "
               f"{sp:8.1f}")

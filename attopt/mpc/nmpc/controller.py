@@ -108,7 +108,7 @@ class NMPC:
         self._prep_time = 0.0
         self._plan = None  # (t, X, U, S)
         self._consecutive = 0
-        reset = getattr(self._engine, "reset_warm_start", None)
+        reset = getattr(self._engine or self._nlp, "reset_warm_start", None)
         if reset is not None:
             reset()
         self.n_steps = self.n_fallbacks = self.n_shifted = self.n_safe = self.n_failures = 0
@@ -233,7 +233,7 @@ class NMPC:
                         float(np.max(S, initial=0.0)))
 
     def _set_shifted(self, X, U, S, t_s):
-        shift = getattr(self._engine, "shift_warm_start", None)
+        shift = getattr(self._engine or self._nlp, "shift_warm_start", None)
         if shift is not None:
             shift()
         self._Xbar = np.vstack([X[1:], X[-1:]])
@@ -282,6 +282,8 @@ class NMPC:
         self._Sbar = np.zeros((N, self.formulation.n_s))
         self._t_next = t_s + dt
         self._data = None
+        if self._nlp is not None:
+            self._nlp.reset_warm_start()
         return NMPCStep(t_s, u, Xp, Up, status, detail, fb, int(it), float(kkt), tp,
                         time.perf_counter() - t0, 0.0)
 

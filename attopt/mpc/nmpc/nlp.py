@@ -70,11 +70,28 @@ class OCPNLP:
         self.ubw = np.concatenate([np.full(nx * N, np.inf), np.tile(f.u_up, N),
                                    np.full(ns * N, np.inf)])
         self.form = f
+
+        def stage_shift(n_blocks, m):  # block k <- block k+1, the last block kept
+            idx = np.arange(n_blocks * m).reshape(n_blocks, m)
+            return np.concatenate([idx[1:], idx[-1:]]).ravel()
+
+        self._shift_x = np.concatenate([stage_shift(N, nx), N * nx + stage_shift(N, nu),
+                                        N * (nx + nu) + stage_shift(N, ns)]).astype(np.intp)
+        n1 = N * (nx + f.n_h)
+        self._shift_g = np.concatenate([stage_shift(N, nx + f.n_h),
+                                        n1 + stage_shift(N, f.n_c + ns)]).astype(np.intp)
+        self._lam = self._solution_lam = None  # warm start (lam_x, lam_g): last solution's
         if spec.solver is NMPCSolver.IPOPT:
             opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                     "ipopt.tol": spec.tolerance, "ipopt.max_iter": spec.max_iterations,
                     "ipopt.linear_solver": "mumps", "error_on_fail": False}
             self.solver = ca.nlpsol("nmpc_ipopt", "ipopt", nlp, opts)
+            # with multipliers to start from: IPOPT's warm-start initialisation
+            warm = dict(opts, **{"ipopt.warm_start_init_point": "yes",
+                                 "ipopt.warm_start_bound_push": 1e-6,
+                                 "ipopt.warm_start_slack_bound_push": 1e-6,
+                                 "ipopt.warm_start_mult_bound_push": 1e-6})
+            self._warm_solver = ca.nlpsol("nmpc_ipopt_warm", "ipopt", nlp, warm)
         else:
             opts = {"qpsol": _QPSOL, "print_time": False, "print_header": False,
                     "print_iteration": _DEBUG, "print_status": False,
@@ -83,7 +100,19 @@ class OCPNLP:
                     "tol_du": spec.tolerance, "error_on_fail": False,
                     "hessian_approximation": "exact"}
             self.solver = ca.nlpsol("nmpc_sqp", "sqpmethod", nlp, opts)
+            self._warm_solver = self.solver
         self.kind = spec.solver
+
+    def shift_warm_start(self) -> None:
+        """Warm-start the next solve's multipliers with the last solution's, shifted by one
+        stage like the primal plan (called when that solution is accepted)."""
+        lam = getattr(self, "_solution_lam", None)
+        if lam is not None and np.all(np.isfinite(lam[0])) and np.all(np.isfinite(lam[1])):
+            self._lam = (lam[0][self._shift_x], lam[1][self._shift_g])
+
+    def reset_warm_start(self) -> None:
+        """Next solve from zero multipliers (after a reset or a fallback)."""
+        self._lam = self._solution_lam = None
 
     def solve(self, x0, P, X_guess, U_guess, S_guess=None):
         """Solve for ``x0`` (n_x) and node parameters ``P`` (N+1, n_p) from a guess ``X_guess``
@@ -97,11 +126,16 @@ class OCPNLP:
                              np.asarray(S_guess).ravel()])
         args = dict(x0=w0, p=np.concatenate([x0, np.asarray(P).ravel()]), lbx=self.lbw,
                     ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
+        solver = self.solver
+        if self._lam is not None:
+            args["lam_x0"], args["lam_g0"] = self._lam
+            solver = self._warm_solver
+        self._lam = self._solution_lam = None
         try:
-            sol = self.solver(**args)
+            sol = solver(**args)
         except RuntimeError as err:
             return None, None, None, False, str(err), 0, np.inf
-        st = self.solver.stats()
+        st = solver.stats()
         w = np.asarray(sol["x"]).ravel()
         X = np.vstack([x0, w[:nx * N].reshape(N, nx)])
         U = w[nx * N:nx * N + nu * N].reshape(N, nu)
@@ -111,4 +145,5 @@ class OCPNLP:
         viol = np.maximum(np.maximum(self.lbg - gv, gv - self.ubg), 0.0)
         kkt = float(max(np.max(np.abs(gl), initial=0.0), np.max(viol, initial=0.0)))
         ok = bool(st.get("success", False))
+        self._solution_lam = (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
         return X, U, S, ok, str(st.get("return_status", "")), int(st.get("iter_count", 0)), kkt

@@ -4,11 +4,20 @@ An engine has ``prepare(Xbar, Ubar, P) -> data`` (no measured state needed) and
 ``feedback(data, dx0) -> QPStep`` (the QP once ``dx0 = x0 - xbar_0`` is known).
 
 * :class:`DenseEngine` -- the condensed QP (:class:`~attopt.mpc.nmpc.rti.Condenser`) solved by
-  DAQP (``daqp.Model``: the QP is set up -- Hessian factorised -- in the preparation, the
-  feedback only updates the gradient and bounds and solves, warm-started from the working set
-  of the previous step shifted by one stage; two-sided rows far from both bounds are screened
-  out of the set-up and checked after the solve, re-solving with them when violated, so the
-  result is the full QP's) or through ``qpsolvers.solve_problem(..., 'daqp')``.
+  DAQP, or through ``qpsolvers.solve_problem(..., 'daqp')``. With DAQP, the preparation first
+  solves the QP in closed form on a guessed working set -- the previous step's, shifted by one
+  stage like the iterate (cold: no input bound active, every slack at 0): the reduced KKT
+  system (Cholesky when only bounds are active, LU with active rows) with ``nx + 1``
+  right-hand sides gives the solution and the multipliers as affine functions of ``dx0``. The
+  feedback evaluates them (one matrix-vector product) and accepts the solution only if it
+  satisfies the full QP's KKT conditions -- every bound and row within 1e-12, every active
+  multiplier of the right sign -- in which case it *is* the QP's unique solution (strictly
+  convex QP). Otherwise DAQP solves it (``daqp.Model``, warm-started from the guessed working
+  set; its set-up -- Hessian factorisation -- is done in the RTI preparation when the previous
+  guess failed, else on demand; two-sided rows far from both bounds are screened out of the
+  set-up and checked after the solve, re-solving with them when violated, so the result is
+  the full QP's). On B2 the guess holds on ~87 % of the steps (all but the steps where an input
+  enters or leaves saturation).
 * :class:`SparseEngine` -- the uncondensed multiple-shooting QP in HPIPM's OCP ordering
   (variables ``[dx_0, du_0, s_1, dx_1, du_1, s_2, ..., dx_N]``, constraints ``[gap_0,
   lincon_0, gap_1, ...]``, the soft rows of node k+1 written in stage k through the linearised
@@ -26,7 +35,7 @@ import numpy as np
 
 from attopt.errors import NonFiniteError, SpecError
 from attopt.mpc.nmpc.rti import Condenser
-from attopt.mpc.nmpc.spec import QPBackend
+from attopt.mpc.nmpc.spec import NMPCSolver, QPBackend
 
 __all__ = ["QPStep", "DenseEngine", "SparseEngine", "make_engine", "register_backend",
            "BACKENDS"]
@@ -88,6 +97,7 @@ class DenseEngine:
         self._sense = None  # warm start: DAQP working set (1 upper active, 3 lower active)
         self._model = None
         self._need_daqp = True  # the last QP was not solved by the working-set guess
+        self._eager = spec.solver is NMPCSolver.RTI  # converged SQP: set DAQP up on a miss only
         global _dposv
         if _dposv is None:
             from scipy.linalg.lapack import dposv as _dposv
@@ -145,7 +155,8 @@ class DenseEngine:
             raise NonFiniteError("the condensed QP is not finite")
         if self.backend is QPBackend.DAQP:
             data.fast = self._guess(data)
-            if data.fast is None or self._need_daqp:  # DAQP set-up here, not in the feedback
+            if data.fast is None or (self._need_daqp and self._eager):  # DAQP set-up in the
+                # RTI preparation (off the latency path) when the guess is unlikely to hold
                 self._load(data, self._screen(data))
         return data
 

@@ -308,7 +308,7 @@ class Condenser:
     def condense(self, Xbar, Ubar, P) -> RTIData:
         """Preparation steps 1-5 of the module docstring at the linearisation point."""
         f = self.form
-        N, nx, nu, ns, nr = f.N, f.n_x, f.n_u, f.n_s, f.n_r
+        N, nx, ns, nr = f.N, f.n_x, f.n_s, f.n_r
         na, n_v, ncol, NU = self._na, self.n_v, self.n_col, N * f.n_u
         flat = self._packed(Xbar.T, Ubar.T, P.T)[0]
         if not np.isfinite(flat).all():
