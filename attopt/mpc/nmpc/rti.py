@@ -228,9 +228,12 @@ class Condenser:
         X, U, P = (ca.MX.sym(n, *f.size_in(i)) for i, n in enumerate(f.name_in()))
         fn = compiled(per_stage) if compile else per_stage
         outs = fn.map(N, "serial")(X[:, :N], U, P[:, :N], X[:, 1:], P[:, 1:])
+        outs = list(outs)  # cost rows: the stage rows of nodes 1..N-1, the terminal ones at N
+        outs[1] = ca.horzcat(outs[1][:, :(N - 1) * nr], outs[2][:, (N - 1) * nr:])
+        outs[2] = ca.MX(na, 0)
         outs = [ca.vec(ca.densify(o)) for o in outs]
         self._packed = FastCall(ca.Function("prepare_packed", [X, U, P], [ca.vertcat(*outs)]))
-        sizes = [na * nx, na * nr, na * nr, na * nh, na * (nc_ + ns), nu * nu, nu]
+        sizes = [na * nx, na * nr, 0, na * nh, na * (nc_ + ns), nu * nu, nu]
         offs = np.cumsum([0] + [N * s for s in sizes])
         self._sl = [slice(int(offs[i]), int(offs[i + 1])) for i in range(len(sizes))]
         self.n_col = ncol = nx + N * nu + 1
@@ -322,9 +325,7 @@ class Condenser:
         G = Gh[:, :nx]
         for k in range(N):  # G_{k+1} = A_k G_k + [0, E_k(B_k), d_k]
             np.matmul(At[k], Gh[k], out=G[k + 1])
-        Rt = flat[sl[1]].reshape(N, nr, na).copy()
-        Rt[-1] = flat[sl[2]].reshape(N, nr, na)[-1]  # terminal rows at node N
-        M = np.matmul(Rt, Gh[1:]).reshape(N * nr, ncol)
+        M = np.matmul(flat[sl[1]].reshape(N, nr, na), Gh[1:]).reshape(N * nr, ncol)
         MU = M[:, nx:nx + NU]
         QU = MU.T @ M  # (NU, ncol): [G_U/2 | H_U/2 - RtR | . | g_U/2 - Rtr]
         QU *= 2.0
