@@ -14,6 +14,7 @@ import numpy as np
 from attopt.errors import NonFiniteError
 
 __all__ = ["rk4_states", "rk4_step_function", "rk4_fold_function", "dopri5_step_function",
+           "dopri5_advance_function",
            "simulate_zoh"]
 
 
@@ -71,6 +72,9 @@ _DP_B4 = (5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 210
 
 _DP_CACHE: OrderedDict = OrderedDict()
 _CACHE_SIZE = 32
+_ATTEMPTS_BATCH = 2      # controlled step attempts per sample inside the batched call
+_ATTEMPTS_SINGLE = 16    # ... per call when one sample needs more (long holds, hard stretches)
+_BATCH_MAX = 1024        # samples per batched call (power of two; shorter runs use less)
 
 
 def dopri5_step_function(ode: ca.Function, name: str = "dopri5") -> ca.Function:
@@ -79,6 +83,12 @@ def dopri5_step_function(ode: ca.Function, name: str = "dopri5") -> ca.Function:
     4th-order one (the local error estimate)."""
     nx, nu = ode.size1_in(0), ode.size1_in(1)
     x0, u, t0, h = ca.SX.sym("x0", nx), ca.SX.sym("u", nu), ca.SX.sym("t0"), ca.SX.sym("h")
+    xf, err = _dopri5_expr(ode, x0, u, t0, h)
+    return ca.Function(name, [x0, u, t0, h], [xf, err], ["x0", "u", "t0", "h"],
+                       ["xf", "err"])
+
+
+def _dopri5_expr(ode, x0, u, t0, h):
     k = []
     for i in range(7):
         xi = x0
@@ -88,19 +98,75 @@ def dopri5_step_function(ode: ca.Function, name: str = "dopri5") -> ca.Function:
         k.append(ode(xi, u, t0 + _DP_C[i] * h))
     xf = x0 + h * sum(b * kk for b, kk in zip(_DP_B5, k) if b != 0.0)
     x4 = x0 + h * sum(b * kk for b, kk in zip(_DP_B4, k) if b != 0.0)
-    return ca.Function(name, [x0, u, t0, h], [xf, xf - x4], ["x0", "u", "t0", "h"],
-                       ["xf", "err"])
+    return xf, xf - x4
 
 
-def _cached_dopri5(ode: ca.Function) -> ca.Function:
-    """DOPRI5 step function per ODE object, least recently used first out (the entry holds a
+def dopri5_advance_function(ode: ca.Function, attempts: int,
+                            name: str = "dopri5_advance") -> ca.Function:
+    """``Function(name, [x, t, h, u, target, rtol, atol], [x_out, t_out, h_out, steps,
+    underflow])``:
+    up to ``attempts`` step-size-controlled Dormand-Prince 5(4) step attempts from ``(x, t)``
+    (state, s) towards the instant ``target`` (s) with ``u`` held, ``h`` (s) being the
+    controller's proposed step. Exactly the controller of :func:`simulate_zoh` (a step that
+    would cross ``target`` is shortened to land on it, without shrinking the proposed step);
+    once ``t == target`` the remaining attempts change nothing. ``steps`` counts the attempts
+    made (accepted or rejected); ``underflow`` is 1 if the proposed step fell below
+    ``1e-14 max(|t|, 1)``. All in one SX expression graph: one call, no Python per step."""
+    nx, nu = ode.size1_in(0), ode.size1_in(1)
+    x = ca.SX.sym("x", nx)
+    t, h, target = ca.SX.sym("t"), ca.SX.sym("h"), ca.SX.sym("target")
+    u, rtol, atol = ca.SX.sym("u", nu), ca.SX.sym("rtol"), ca.SX.sym("atol")
+    xa, ta, ha, steps, under = x, t, h, ca.SX(0), ca.SX(0)
+    for _ in range(attempts):
+        active = ta < target
+        rem = target - ta
+        last = ha >= rem
+        step = ca.if_else(last, rem, ha)
+        xn, err = _dopri5_expr(ode, xa, u, ta, step)
+        sc = atol + rtol * ca.fmax(ca.fabs(xa), ca.fabs(xn))
+        en = ca.sqrt(ca.sumsqr(err / sc) / nx) if nx else ca.SX(0)
+        finite = en < ca.inf                       # false for inf and NaN
+        fac = ca.if_else(en == 0, 5.0, ca.fmin(5.0, ca.fmax(0.2, 0.9 * en ** -0.2)))
+        fac = ca.if_else(finite, fac, 0.2)
+        accept = ca.logic_and(active, en <= 1.0)
+        t_acc = ca.if_else(last, target, ta + step)
+        h_new = ca.if_else(ca.logic_and(accept, last), ca.fmax(ha, step * fac), step * fac)
+        xa = ca.if_else(accept, xn, xa)
+        ta = ca.if_else(accept, t_acc, ta)
+        ha = ca.if_else(active, h_new, ha)
+        steps = steps + active
+        under = ca.fmax(under, ca.logic_and(active, ha < 1e-14 * ca.fmax(ca.fabs(ta), 1.0)))
+    return ca.Function(name, [x, t, h, u, target, rtol, atol], [xa, ta, ha, steps, under],
+                       ["x", "t", "h", "u", "target", "rtol", "atol"],
+                       ["x_out", "t_out", "h_out", "steps", "underflow"])
+
+
+class _DopriFunctions:
+    """The compiled pieces for one ODE: the batched per-sample advance (``mapaccum`` over
+    ``B`` samples, built per ``B`` on demand) and the single-sample advance with more attempts."""
+
+    def __init__(self, ode):
+        self.ode = ode
+        self.one = dopri5_advance_function(ode, _ATTEMPTS_BATCH, "dopri5_sample")
+        self.single = dopri5_advance_function(ode, _ATTEMPTS_SINGLE, "dopri5_long")
+        self.batches = {}
+
+    def batch(self, B):
+        F = self.batches.get(B)
+        if F is None:
+            F = self.batches[B] = self.one.mapaccum("dopri5_batch", B, 3)
+        return F
+
+
+def _cached_dopri5(ode: ca.Function) -> _DopriFunctions:
+    """DOPRI5 functions per ODE object, least recently used first out (the entry holds a
     reference to ``ode``, so its ``id`` cannot be reused while the entry lives)."""
     key = id(ode)
     entry = _DP_CACHE.get(key)
     if entry is not None and entry[0] is ode:
         _DP_CACHE.move_to_end(key)
         return entry[1]
-    F = dopri5_step_function(ode)
+    F = _DopriFunctions(ode)
     _DP_CACHE[key] = (ode, F)
     while len(_DP_CACHE) > _CACHE_SIZE:
         _DP_CACHE.popitem(last=False)
@@ -120,6 +186,11 @@ def simulate_zoh(ode: ca.Function, x0, t_nodes, U, *, samples_per_interval: int 
     1 and a tiny step, and its error grew linearly with the number of intervals: 4e-6 deg after
     20,000 intervals on a 200 s wheel case.) Local error control per step: the RMS over the
     states of ``err_i / (atol + rtol max(|x_i|, |x_new_i|))`` must be <= 1.
+
+    The steps run in compiled CasADi code, not in Python: one ``mapaccum`` call advances the
+    integration over up to 1024 consecutive samples (two controlled step attempts per sample,
+    which is what a sample needs at the verification grids' spacing); a sample that needs more
+    is finished by a 16-attempt call repeated until it lands, and the batch resumes after it.
 
     Parameters
     ----------
@@ -142,59 +213,87 @@ def simulate_zoh(ode: ca.Function, x0, t_nodes, U, *, samples_per_interval: int 
     """
     t_nodes = np.asarray(t_nodes, dtype=float)
     N = len(t_nodes) - 1
-    U = np.asarray(U, dtype=float).reshape(N, -1)
+    U = np.asarray(U, dtype=float).reshape(N, ode.size1_in(1))
     if N and np.any(np.diff(t_nodes) < 0):
         raise NonFiniteError("t_nodes must be non-decreasing")
-    F = _cached_dopri5(ode)
     x = np.asarray(x0, dtype=float).copy()
-    X_nodes = [x.copy()]
-    t_fine, X_fine = [t_nodes[0]], [x.copy()]
-    frac = np.linspace(0, 1, samples_per_interval + 1)[1:]
-    span = (t_nodes[-1] - t_nodes[0]) if N else 0.0
-    h = None                      # the controller's step, carried across intervals
-    steps = 0
-    for k in range(N):
-        ta, tb = t_nodes[k], t_nodes[k + 1]
-        if tb - ta <= 0:
-            X_nodes.append(x.copy())
-            continue
-        uk = U[k]
-        if h is None:
-            h = min(tb - ta, 1e-3 * max(span, 1e-300))
-        t = ta
-        for target in ta + frac * (tb - ta):
-            while t < target:
-                last = h >= target - t
-                step = target - t if last else h
-                xn, err = F(x, uk, t, step)
-                xn = np.asarray(xn).ravel()
-                err = np.asarray(err).ravel()
-                steps += 1
-                if steps > max_steps:
-                    raise NonFiniteError(f"more than {max_steps} integration steps (stiff or "
-                                         "diverging dynamics?)")
-                sc = atol + rtol * np.maximum(np.abs(x), np.abs(xn))
-                en = float(np.sqrt(np.mean((err / sc) ** 2))) if err.size else 0.0
-                if not np.isfinite(en):
-                    if not np.all(np.isfinite(x)):
-                        raise NonFiniteError("re-integration produced non-finite states")
-                    h = step / 10
-                    en = np.inf
-                fac = 5.0 if en == 0 else min(5.0, max(0.2, 0.9 * en ** -0.2))
-                if en <= 1.0:
-                    x = xn
-                    t = target if last else t + step
-                    # do not let a shortened landing step shrink the controller's step
-                    h = max(h, step * fac) if last else step * fac
-                else:
-                    h = step * fac
-                if h < 1e-14 * max(abs(t), 1.0):
-                    raise NonFiniteError(f"step size underflow at t = {t:g} s (the dynamics are "
-                                         "too stiff or not finite)")
-            t_fine.append(target)
-            X_fine.append(x.copy())
-        X_nodes.append(x.copy())
-    X_nodes, X_fine = np.array(X_nodes), np.array(X_fine)
+    if not np.all(np.isfinite(x)):
+        raise NonFiniteError("re-integration produced non-finite states (the initial state)")
+    S = int(samples_per_interval)
+    dts = np.diff(t_nodes)
+    live = np.flatnonzero(dts > 0)                     # zero-length holds have no samples
+    frac = np.linspace(0, 1, S + 1)[1:]
+    targets = (t_nodes[live, None] + frac[None, :] * dts[live, None]).ravel()
+    if len(live):
+        targets.reshape(len(live), S)[:, -1] = t_nodes[live + 1]   # land exactly on the node
+    k_of = np.repeat(live, S)
+    n = len(targets)
+    X_samp = np.empty((n, x.size))
+    if n:
+        F = _cached_dopri5(ode)
+        span = t_nodes[-1] - t_nodes[0]
+        t = t_nodes[live[0]]
+        h = min(dts[live[0]], 1e-3 * max(span, 1e-300))
+        B = min(_BATCH_MAX, 1 << max(4, int(np.ceil(np.log2(n)))))
+        Fb = F.batch(B)
+        UT = U.T
+        steps, s = 0, 0
+        while s < n:
+            m = min(B, n - s)
+            tg = np.empty(B)
+            tg[:m] = targets[s:s + m]
+            tg[m:] = targets[s + m - 1]                # padding: already there, no steps
+            ks = np.empty(B, dtype=int)
+            ks[:m] = k_of[s:s + m]
+            ks[m:] = k_of[s + m - 1]
+            xo, to, ho, st, uf = Fb(x, t, h, UT[:, ks], tg, rtol, atol)
+            to, st, uf = (np.asarray(v).ravel() for v in (to, st, uf))
+            xo, ho = np.asarray(xo), np.asarray(ho).ravel()
+            short = np.flatnonzero(to[:m] != tg[:m])
+            j = int(short[0]) if len(short) else m     # samples s .. s+j-1 landed
+            steps += int(st[:j + 1].sum()) if j < m else int(st[:m].sum())
+            bad = np.flatnonzero(uf[:min(j + 1, m)])
+            if len(bad):
+                raise NonFiniteError(f"step size underflow at t = {to[bad[0]]:g} s (the "
+                                     "dynamics are too stiff or not finite)")
+            X_samp[s:s + j] = xo[:, :j].T
+            if j == m:
+                x, t, h = xo[:, m - 1], float(to[m - 1]), float(ho[m - 1])
+                s += m
+            else:                                      # finish sample s+j with longer calls
+                x, t, h = xo[:, j], float(to[j]), float(ho[j])
+                tgt, uk = targets[s + j], U[k_of[s + j]]
+                while t != tgt:
+                    if steps > max_steps:
+                        break
+                    xs, ts, hs, sts, ufs = F.single(x, t, h, uk, tgt, rtol, atol)
+                    x, t, h = np.asarray(xs).ravel(), float(ts), float(hs)
+                    steps += int(sts)
+                    if float(ufs):
+                        raise NonFiniteError(f"step size underflow at t = {t:g} s (the "
+                                             "dynamics are too stiff or not finite)")
+                X_samp[s + j] = x
+                s += j + 1
+            if steps > max_steps:
+                raise NonFiniteError(f"more than {max_steps} integration steps (stiff or "
+                                     "diverging dynamics?)")
+    # assemble: nodes and dense samples (each live interval: its start, then its S samples)
+    X_nodes = np.empty((N + 1, x.size))
+    X_nodes[0] = np.asarray(x0, dtype=float)
+    t_fine = [t_nodes[:1]]
+    X_fine = [X_nodes[:1]]
+    if n:
+        ends = X_samp.reshape(len(live), S, -1)[:, -1]
+        # a node's state is the last sample at or before it (zero-length holds repeat it)
+        idx = np.searchsorted(live, np.arange(N), side="right") - 1   # last live interval < k+1
+        has = idx >= 0
+        X_nodes[1:][has] = ends[idx[has]]
+        X_nodes[1:][~has] = X_nodes[0]
+        t_fine.append(targets)
+        X_fine.append(X_samp)
+    else:
+        X_nodes[1:] = X_nodes[0]
+    X_fine = np.concatenate(X_fine)
     if not np.all(np.isfinite(X_fine)):
         raise NonFiniteError("re-integration produced non-finite states")
-    return X_nodes, np.array(t_fine), X_fine
+    return X_nodes, np.concatenate(t_fine), X_fine

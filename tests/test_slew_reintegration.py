@@ -1,0 +1,82 @@
+"""The verification re-integrator (:func:`attopt.dynamics.integrators.simulate_zoh`, compiled
+Dormand-Prince 5(4) steps) against an independent integrator (SUNDIALS CVODES through CasADi,
+restarted per hold interval at tight tolerances) and on its edge cases."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from attopt.actuators.body_torque import BodyTorqueSpec, body_torque_part
+from attopt.dynamics.integrators import simulate_zoh
+from attopt.dynamics.plant import assemble_plant
+from attopt.dynamics.rigid_body import RigidBodySpec
+from attopt.errors import NonFiniteError
+
+
+def _plant():
+    J = np.array([[10.0, 0.3, -0.2], [0.3, 12.0, 0.1], [-0.2, 0.1, 8.0]])
+    return assemble_plant(RigidBodySpec(J), [body_torque_part(BodyTorqueSpec(max_torque_Nm=1.0))])
+
+
+def _cvodes(ode, x0, t_nodes, U):
+    # the plant ODE is autonomous (its time argument is unused); each hold restarts CVODES
+    x, u = ca.MX.sym("x", ode.size1_in(0)), ca.MX.sym("u", ode.size1_in(1))
+    out = [np.asarray(x0, float)]
+    for k in range(len(t_nodes) - 1):
+        if t_nodes[k + 1] == t_nodes[k]:
+            out.append(out[-1])
+            continue
+        F = ca.integrator("F", "cvodes", {"x": x, "p": u, "ode": ode(x, u, t_nodes[k])},
+                          0.0, t_nodes[k + 1] - t_nodes[k],
+                          {"abstol": 1e-14, "reltol": 1e-13, "max_num_steps": 100000})
+        out.append(np.asarray(F(x0=out[-1], p=U[k])["xf"]).ravel())
+    return np.array(out)
+
+
+def test_matches_cvodes_with_switching_torques_and_zero_length_holds():
+    plant = _plant()
+    rng = np.random.default_rng(7)
+    N = 60
+    dt = rng.uniform(0.05, 2.0, N)
+    dt[[5, 6, 30]] = 0.0                        # zero-length holds (a collapsed mesh interval)
+    t = np.r_[0.0, np.cumsum(dt)]
+    U = rng.uniform(-0.5, 0.5, (N, 3))
+    x0 = np.r_[0.1, -0.2, 0.3, 0.0, 0.05, -0.02, 0.01]
+    x0[:4] /= np.linalg.norm(x0[:4])
+    X, t_fine, X_fine = simulate_zoh(plant.ode, x0, t, U, samples_per_interval=3)
+    ref = _cvodes(plant.ode, x0, t, U)
+    np.testing.assert_allclose(X, ref, atol=2e-9)
+    live = int(np.sum(dt > 0))
+    assert len(t_fine) == 1 + 3 * live and X_fine.shape == (1 + 3 * live, 7)
+    assert np.all(np.diff(t_fine) > 0)
+    np.testing.assert_array_equal(X[6], X[5])   # across the zero-length holds nothing moves
+    # the node samples of the dense output are the node states
+    ends = np.flatnonzero(np.isin(t_fine, t))
+    np.testing.assert_array_equal(X_fine[ends], X[np.searchsorted(t, t_fine[ends], "right") - 1])
+
+
+def test_long_holds_many_steps_per_sample():
+    # 3 holds of 40 s, one sample each: hundreds of steps per sample (the per-sample
+    # continuation path), still at the tolerance level against CVODES
+    plant = _plant()
+    t = np.array([0.0, 40.0, 80.0, 120.0])
+    U = np.array([[0.01, -0.02, 0.0], [0.0, 0.0, 0.0], [-0.02, 0.01, 0.015]])
+    x0 = np.r_[0, 0, 0, 1, 0.2, -0.1, 0.3]
+    X, _, _ = simulate_zoh(plant.ode, x0, t, U, samples_per_interval=1)
+    np.testing.assert_allclose(X, _cvodes(plant.ode, x0, t, U), atol=1e-8)
+
+
+def test_refusals():
+    plant = _plant()
+    x0 = np.r_[0, 0, 0, 1, 0.2, -0.1, 0.3]
+    with pytest.raises(NonFiniteError):
+        simulate_zoh(plant.ode, np.r_[0, 0, 0, np.nan, 0, 0, 0], [0, 1], np.zeros((1, 3)))
+    with pytest.raises(NonFiniteError, match="steps"):
+        simulate_zoh(plant.ode, x0, [0, 100.0], np.zeros((1, 3)), max_steps=50)
+    with pytest.raises(NonFiniteError, match="non-decreasing"):
+        simulate_zoh(plant.ode, x0, [0, 2.0, 1.0], np.zeros((2, 3)))
+    with pytest.raises(NonFiniteError):         # a non-finite input
+        simulate_zoh(plant.ode, x0, [0, 1.0], np.full((1, 3), np.inf))
+    X, t_fine, X_fine = simulate_zoh(plant.ode, x0, [0.0], np.zeros((0, 3)))
+    assert X.shape == (1, 7) and len(t_fine) == 1
