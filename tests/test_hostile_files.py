@@ -415,7 +415,8 @@ def test_issue_case_nan_body_rate():
     lambda d: (d["actuators"][0].__setitem__("max_torque_Nm", [1e-12] * 3),
                d["spacecraft"].__setitem__("inertia_kg_m2", [1e9] * 3)),
     lambda d: d["objective"].__setitem__("max_final_time_s", 1e-3),
-    lambda d: d["final"].__setitem__("rate_rad_s", [1e9, 0, 0]),
+    lambda d: d["final"].__setitem__("rate_rad_s", [1e3, 0, 0]),          # the largest rate
+    lambda d: d["initial"].__setitem__("rate_rad_s", [0, -1e3, 0]),
     lambda d: d.__setitem__("objective", {"type": "minimum_energy", "final_time_s": 1e9}),
 ])
 def test_valid_extreme_problems_end_in_a_solver_outcome(mutate):

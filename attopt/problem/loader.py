@@ -269,6 +269,8 @@ def yaml_field(field: str | None, data) -> str | None:
     are returned unchanged."""
     if not field:
         return field
+    if field.endswith(".<top level>"):  # a nested document's top level is its key here
+        field = field[: -len(".<top level>")]
     parts = _parts(field)
     if not parts or isinstance(parts[-1], int):
         return field

@@ -19,6 +19,15 @@ Vec3 = Annotated[List[float], Field(min_length=3, max_length=3)]
 Vec4 = Annotated[List[float], Field(min_length=4, max_length=4)]
 
 
+# Physically sane ranges of rates (overriding the default 1e9): a body or gimbal rate above
+# 1e3 rad/s (about 10,000 rpm) describes no spacecraft, and the verification integrator would
+# need ~rate x t_f steps; wheel speeds up to 1e4 rad/s (about 95,000 rpm).
+RAD_S = Magnitude(1e-12, 1e3)
+DEG_S = Magnitude(1e-12, 6e4)
+WHEEL_RAD_S = Magnitude(1e-12, 1e4)
+WHEEL_RPM = Magnitude(1e-12, 1e5)
+
+
 def _is_number(x):
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
@@ -97,10 +106,10 @@ class WheelsModel(StrictModel):
     spin_inertia_kg_m2: NumberOrList
     max_torque_Nm: NumberOrList
     max_momentum_Nms: NumberOrList
-    saturation_speed_rad_s: Optional[NumberOrList] = None
-    saturation_speed_rpm: Optional[NumberOrList] = None
-    knee_speed_rad_s: Optional[NumberOrList] = None
-    knee_speed_rpm: Optional[NumberOrList] = None
+    saturation_speed_rad_s: Annotated[Optional[NumberOrList], WHEEL_RAD_S] = None
+    saturation_speed_rpm: Annotated[Optional[NumberOrList], WHEEL_RPM] = None
+    knee_speed_rad_s: Annotated[Optional[NumberOrList], WHEEL_RAD_S] = None
+    knee_speed_rpm: Annotated[Optional[NumberOrList], WHEEL_RPM] = None
     viscous_friction_Nms: NumberOrList = 0.0
     coulomb_friction_Nm: NumberOrList = 0.0
     coulomb_smoothing_rad_s: float = 0.5
@@ -131,8 +140,8 @@ class CMGModel(StrictModel):
     gimbal_axes_B: Optional[Vectors] = None
     spin_axes_B: Optional[Vectors] = None
     rotor_momentum_Nms: NumberOrList
-    max_gimbal_rate_rad_s: Optional[NumberOrList] = None
-    max_gimbal_rate_deg_s: Optional[NumberOrList] = None
+    max_gimbal_rate_rad_s: Annotated[Optional[NumberOrList], RAD_S] = None
+    max_gimbal_rate_deg_s: Annotated[Optional[NumberOrList], DEG_S] = None
     min_singularity: Optional[float] = None
 
     @model_validator(mode="after")
@@ -213,8 +222,8 @@ class EndModel(StrictModel):
     """YAML section; keys, units and defaults in ``docs/problem-schema.md``."""
 
     attitude: AttitudeModel
-    rate_rad_s: Optional[Vec3] = None
-    rate_deg_s: Optional[Vec3] = None
+    rate_rad_s: Annotated[Optional[Vec3], RAD_S] = None
+    rate_deg_s: Annotated[Optional[Vec3], DEG_S] = None
     wheel_momentum_Nms: Optional[List[float]] = None
     gimbal_angles_rad: Optional[List[float]] = None
     gimbal_angles_deg: Optional[List[float]] = None
@@ -249,10 +258,10 @@ class ConeModel(StrictModel):
 class ConstraintsModel(StrictModel):
     """YAML section; keys, units and defaults in ``docs/problem-schema.md``."""
 
-    max_rate_rad_s: Optional[NumberOrVec3] = None
-    max_rate_deg_s: Optional[NumberOrVec3] = None
-    max_rate_norm_rad_s: Optional[float] = None
-    max_rate_norm_deg_s: Optional[float] = None
+    max_rate_rad_s: Annotated[Optional[NumberOrVec3], RAD_S] = None
+    max_rate_deg_s: Annotated[Optional[NumberOrVec3], DEG_S] = None
+    max_rate_norm_rad_s: Annotated[Optional[float], RAD_S] = None
+    max_rate_norm_deg_s: Annotated[Optional[float], DEG_S] = None
     keep_out: List[ConeModel] = []
     keep_in: List[ConeModel] = []
 
