@@ -5,8 +5,12 @@ the B2 wheel pyramid (Js = 0.01 kg m^2, |tau| <= 0.1 N m, |h| <= 2 N m s), a 60 
 [1, 1, 1] then an inertial hold, perfect navigation, for one orbit (5700 s; --duration to
 shorten). Truth: RK4 at 0.02 s on both sides.
 
-* attopt PD, Python loop: ClosedLoop + mrpFeedback (10 Hz) + pseudo-inverse allocation +
-  wheel hardware limits;
+* attopt PD through ``attopt simulate``'s code path: problems/sim_bench_pd_orbit.yaml (the same
+  case: mrpFeedback at 10 Hz, the QP wheel allocator, wheel hardware limits, recorded at 1 Hz)
+  loaded and flown by attopt.simulation.run.simulate (loop construction and the fast path's
+  compilation included in the time); the periods whose loop body is closed form run compiled
+  in chunks (attopt.simulation.fastpath), the saturated ones through Python and the QP;
+* the same with the fast path off (every period through the Python loop; one repeat: slow);
 * attopt PD, compiled: the same loop as one CasADi function per period folded with mapaccum
   (attopt.simulation.compiled.CompiledPDLoop; equal to the Python loop to 1e-11);
 * attopt NMPC-RTI at 2 Hz (N = 20, dt = 0.5 s, DAQP), loop at 2 Hz with 25 RK4 sub-steps;
@@ -59,7 +63,39 @@ def _hw(plant, spec):
                                        np.array(b.upper))}
 
 
+SCENARIO = os.path.join(os.path.dirname(__file__), "..", "problems", "sim_bench_pd_orbit.yaml")
+
+
+def _scenario(duration):
+    import dataclasses
+
+    from attopt.scenario.loader import load_any_scenario
+    return dataclasses.replace(load_any_scenario(SCENARIO), duration_s=float(duration))
+
+
+def run_pd_simulate(duration):
+    from attopt.simulation.run import simulate
+    sc = _scenario(duration)
+    t0 = time.perf_counter()
+    r = simulate(sc)
+    el = time.perf_counter() - t0
+    fp = r.counters["fast_path"]
+    return el, float(np.rad2deg(r.err_point_rad[-1])), (
+        f"fast path: {fp['periods']} of {r.counters['loop_periods']} periods compiled, "
+        f"{fp['rejected']} rejections")
+
+
 def run_pd_python(duration):
+    from attopt.simulation.build import make_loop
+    sc = _scenario(duration)
+    t0 = time.perf_counter()
+    loop = make_loop(sc)
+    loop.fast_path = False
+    r = loop.run(duration)
+    return time.perf_counter() - t0, float(np.rad2deg(r.err_point_rad[-1]))
+
+
+def run_pd_pinv(duration):
     spec, plant = _plant()
     x0 = np.r_[0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0.0]
     g = HoldGuidance(Q_T)
@@ -119,7 +155,9 @@ def main():
     print(f"closed-loop speed, {args.duration:g} s simulated, {args.repeat} repeats; "
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} cpu, "
           f"load {os.getloadavg()[0]:.1f}")
-    cases = [("attopt PD (10 Hz), Python loop", run_pd_python),
+    cases = [("attopt simulate PD (10 Hz, QP alloc.)", run_pd_simulate),
+             ("  same, fast path off (Python loop)", run_pd_python),
+             ("attopt ClosedLoop PD (10 Hz, pinv alloc.)", run_pd_pinv),
              ("attopt PD (10 Hz), compiled fold", run_pd_compiled),
              ("attopt NMPC-RTI (2 Hz)", run_nmpc)]
     try:
@@ -129,17 +167,22 @@ def main():
         print("Basilisk not installed: its row is skipped")
     rows = {}
     for name, fn in cases:
-        times = []
-        for _ in range(args.repeat):
-            el, final = fn(args.duration)
+        times, note = [], ""
+        for _ in range(1 if fn is run_pd_python else args.repeat):
+            out = fn(args.duration)
+            el, final = out[0], out[1]
+            note = out[2] if len(out) > 2 else ""
             times.append(el)
         med = float(np.median(times))
         rows[name] = med
         print(f"  {name:48s} median {med:8.3f} s  best {min(times):8.3f} s  -> "
-              f"{args.duration / med:9.1f} x real time   (final error {final:.2e} deg)")
+              f"{args.duration / med:9.1f} x real time   (final error {final:.2e} deg)"
+              + (f"\n      {note}" if note else ""))
     b = rows.get("Basilisk mrpFeedback + rwMotorTorque (10 Hz)")
     if b:
-        for name in ("attopt PD (10 Hz), Python loop", "attopt PD (10 Hz), compiled fold"):
+        for name in ("attopt simulate PD (10 Hz, QP alloc.)", "  same, fast path off (Python loop)",
+                     "attopt ClosedLoop PD (10 Hz, pinv alloc.)",
+                     "attopt PD (10 Hz), compiled fold"):
             print(f"  {name}: {b / rows[name]:.2f} x Basilisk's speed (target >= 2)")
     n = rows["attopt NMPC-RTI (2 Hz)"]
     print(f"  NMPC-RTI: {args.duration / n:.1f} x real time (target >= 100)")

@@ -311,7 +311,8 @@ def test_compiled_pd_loop_equals_the_python_loop():
                                      np.array(b.upper))}
     run = ClosedLoop(plant, x0, 0.1, controllers=[c], navigation=TruthNavigation(plant),
                      allocation=TorqueAllocation("pinv", spec), hardware=hw,
-                     substeps=5).run(60.0)
+                     substeps=5, fast_path=False).run(60.0)
+    assert run.counters["fast_path"]["periods"] == 0
     fast = CompiledPDLoop(plant, spec, 1.6, 4.0, qt, 0.1, 5, chunk=128)
     t, X, U, T = fast.run(x0, 600)
     assert np.abs(U).max() == pytest.approx(0.1)          # saturated at the start: limits act

@@ -144,6 +144,47 @@ def test_perfect_knowledge_slew_reaches_and_holds_the_target(pd, tmp_path):
     assert {"t_s", "q_BN_w", "omega_B_x_rad_s", "h_w_4_Nms", "u_tau_w_1_Nm"} <= set(head)
 
 
+@pytest.mark.parametrize("allocator", ["qp", "pinv"])
+def test_fast_path_equals_the_python_loop(pd, allocator):
+    # a saturated slew (the QP allocator's answer is not the pseudo-inverse: those periods
+    # must go through Python) with wheels near their momentum limit, gravity gradient acting
+    # (time-dependent plant); the fast path must reproduce the Python loop period by period
+    from attopt.simulation.build import make_loop
+    d = variant(pd, duration_s=120, controller__allocator=allocator,
+                environment={"gravity_gradient": True},
+                actuators__0__max_momentum_Nms=0.35, output__record_rate_hz=10,
+                output__settle_s=60)
+    sc = any_scenario_from_dict(d, "fast.yaml")
+    fast = simulate(sc)
+    loop = make_loop(sc)
+    loop.fast_path = False
+    slow = loop.run(sc.duration_s)
+    fp = fast.counters["fast_path"]
+    assert fp["used"] and slow.counters["fast_path"]["periods"] == 0
+    assert fp["periods"] > 0.8 * fast.counters["loop_periods"]
+    if allocator == "qp":
+        assert fp["rejected"] > 0 and slow.counters["allocation_saturated"] > 0
+    assert slow.counters["hardware_saturated_periods"]["wheels"] > 0 or allocator == "qp"
+    np.testing.assert_allclose(fast.x, slow.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast.u, slow.u, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(fast.torque_cmd_B, slow.torque_cmd_B, rtol=0, atol=1e-13)
+    for key in ("hardware_saturated_periods", "allocation_saturated", "loop_periods"):
+        assert fast.counters[key] == slow.counters[key]
+    assert len(fast.controller_time_s["mrp_feedback"]) == len(slow.controller_time_s[
+        "mrp_feedback"])
+    assert np.abs(fast.block("h_w")).max() > 0.3          # the momentum limit was in play
+
+
+def test_fast_path_not_taken_where_the_loop_body_is_not_closed_form():
+    from attopt.simulation.build import make_loop
+    d = _load("sim_rw_slew_wheel_failure.yaml")
+    sc = any_scenario_from_dict(variant(d, duration_s=2, faults=None, output__settle_s=1),
+                                "mekf.yaml")
+    r = make_loop(sc).run(2.0)
+    assert not r.counters["fast_path"]["used"]
+    assert "navigation" in r.counters["fast_path"]["reason"]
+
+
 def _farrenkopf_bound(sc, K, P):
     st = sc.sensors["star_tracker"]
     g = sc.gyro
@@ -246,6 +287,46 @@ def test_cli_simulate_writes_results(pd, tmp_path, capsys):
     d = variant(d, controller__pd__K_Nm="fast")
     f.write_text(yaml.safe_dump(d))
     assert main(["check", str(f)]) == 2
+
+
+def test_run_save_and_cli_animate(pd, tmp_path, monkeypatch):
+    from attopt.plots import sky
+    d = variant(pd, duration_s=20, output__settle_s=10, output__pointing_requirement_deg=None)
+    r = simulate(any_scenario_from_dict(d, "s.yaml"))
+    s = r.save(tmp_path / "a", plots=False)
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["history.csv",
+                                                                  "history.npz", "summary.json"]
+    assert s["duration_s"] == 20 and "plots" not in s
+    with pytest.raises(SpecError, match="--force|force|not empty"):
+        r.save(tmp_path / "a", plots=False)
+    assert r.save(tmp_path / "a", plots=False, force=True)["duration_s"] == 20
+    # --animate hands the run's attitude history and panels to the house animate_attitude
+    seen = {}
+
+    def fake(stem, t, q, **kw):
+        seen.update(t=t, q=q, **kw)
+        return None                                     # "no writer": nothing written
+    monkeypatch.setattr(sky, "animate_attitude", fake)
+    f = tmp_path / "s.yaml"
+    f.write_text(yaml.safe_dump(d))
+    assert main(["simulate", str(f), "--out", str(tmp_path / "b"), "-q", "--animate"]) == 0
+    np.testing.assert_allclose(seen["t"], np.arange(201) * 0.1, atol=1e-12)
+    assert seen["q"].shape == (201, 4) and np.allclose(np.linalg.norm(seen["q"], axis=1), 1)
+    assert [p[0] for p in seen["panels"]] == ["pointing error", "body rate", "tau_w / limit",
+                                              "h_w"]
+    js = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert js["animation"] is None and "sky.png" in js["plots"]
+
+
+def test_run_animation_file_is_written(pd, tmp_path):
+    from attopt.plots.sky import animation_writer
+    if animation_writer() is None:
+        pytest.skip("no matplotlib animation writer (ffmpeg or pillow)")
+    from attopt.plots.simulation import animate_run
+    d = variant(pd, duration_s=5, output__settle_s=2, output__pointing_requirement_deg=None)
+    r = simulate(any_scenario_from_dict(d, "s.yaml"))
+    p = animate_run(r, tmp_path, frames=4, fps=4)
+    assert p.exists() and p.stat().st_size > 0 and p.stem == "animation"
 
 
 def test_requirement_missed_is_exit_1_with_results(pd, tmp_path):

@@ -1,11 +1,12 @@
-"""``attopt simulate FILE [--out DIR] [--force] [--json] [--no-plots] [-q]``: fly a closed-loop
-scenario and write its results.
+"""``attopt simulate FILE [--out DIR] [--force] [--json] [--no-plots] [--animate] [-q]``: fly a
+closed-loop scenario and write its results.
 
 Writes into DIR (default ``results/<sanitised scenario name>``; the output-folder rule of
 :mod:`attopt.io`): ``history.csv``/``.npz`` (truth, estimate, errors, commands; columns named
 with frame and unit), ``summary.json`` (pointing and estimation error, settle time, wheel
 momenta, actuator effort, controller step times, fallbacks, faults) and the PNG plots of
-:mod:`attopt.plots.simulation`. A progress bar (tqdm) is shown on a terminal; ``-q`` or a
+:mod:`attopt.plots.simulation` (``--animate`` adds ``animation.mp4``/``.gif``, the sky-map
+movie of ``solve --animate``). A progress bar (tqdm) is shown on a terminal; ``-q`` or a
 non-terminal stderr turns it off.
 
 Exit codes as for ``solve``: 0 the run completed (and met ``output.pointing_requirement_deg``
@@ -32,6 +33,9 @@ def register(sub):
     add_output_options(p, default_help="results/<sanitised scenario name>")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--animate", action="store_true",
+                   help="also write animation.mp4 (ffmpeg) or animation.gif (pillow): the body "
+                        "axes on the sky map with the pointing error, rates and actuators")
     p.add_argument("--campaign", help="campaign YAML whose nominal is FILE: fly its run --run I "
                                       "(bit-identical to the campaign's run)")
     p.add_argument("--run", type=int, help="run index of --campaign")
@@ -48,7 +52,7 @@ def _tty() -> bool:
 def run(args) -> int:
     """Run the command; returns the exit code (see the module docstring)."""
     from attopt.simulation.build import SimulationScenario
-    from attopt.simulation.run import save_run, simulate
+    from attopt.simulation.run import simulate
     if args.campaign is not None or args.run is not None:   # one run of a campaign
         from attopt.campaign import scenario_of_run
         sc = scenario_of_run(args.campaign, args.run, nominal=args.file)
@@ -57,7 +61,9 @@ def run(args) -> int:
     out = output_dir(args, sc.name)                   # then --out, before the run
     progress = _tty() and not getattr(args, "quiet", False)
     r = simulate(sc, progress=progress)
-    s = save_run(r, out, plots=not args.no_plots, force=args.force)
+    if args.animate and args.no_plots:
+        print("attopt simulate: --animate ignored with --no-plots", file=sys.stderr)
+    s = r.save(out, plots=not args.no_plots, force=args.force, animate=args.animate)
     if args.json:
         print(json.dumps(jsonable(s), indent=2))
     else:

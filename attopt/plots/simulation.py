@@ -5,7 +5,8 @@ time), ``rates.png`` (body rates), ``actuators.png`` (each input block normalise
 one panel per block, and the actuator states against their limits), ``estimation.png``
 (estimation error with the filter's 3-sigma, log scale), ``timing.png`` (controller step
 times), ``sky.png`` (boresight +z_B and the body axes on the equal-area sky map, with the target
-direction).
+direction). :func:`animate_run` writes ``animation.mp4``/``.gif`` (``attopt simulate --animate``)
+with :func:`attopt.plots.sky.animate_attitude`.
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_run"]
+__all__ = ["plot_run", "animate_run"]
 
 RAD2DEG = 180 / np.pi
 
@@ -132,3 +133,37 @@ def plot_run(run, out_dir) -> list:
     ax.legend(fontsize=8, loc="lower right")
     files.append(_save(plt, fig, out / "sky.png"))
     return files
+
+
+def animate_run(run, out_dir, *, frames: int = 80, fps: int = 15):
+    """Write ``animation.mp4`` (ffmpeg) or ``animation.gif`` (pillow) of the run into
+    ``out_dir`` with :func:`attopt.plots.sky.animate_attitude`: the body axes (and the NMPC's
+    constrained boresights) over the equal-area sky map against its keep-out cones, beside the
+    pointing error (deg), the body rate (deg/s), the first input block normalised to its limit
+    and the wheel momenta or gimbal angles. Returns the path, or ``None`` (logged at WARNING)
+    when no animation writer is available."""
+    from attopt.plots import sky
+    sc = run.extra.get("scenario")
+    pl = run.plant
+    panels = []
+    if np.any(np.isfinite(run.err_point_rad)):
+        panels.append(("pointing error", (run.err_point_rad * RAD2DEG)[:, None], "deg"))
+    panels.append(("body rate", run.block("omega_B") * RAD2DEG, "deg/s"))
+    for b in pl.u_layout.blocks[:1]:
+        lim = np.maximum(np.abs(np.array(b.lower)), np.abs(np.array(b.upper)))
+        if np.all(np.isfinite(lim) & (lim > 0)):
+            panels.append((f"{b.name} / limit", run.input_block(b.name) / lim, ""))
+    for b in pl.x_layout.blocks[2:3]:
+        panels.append((b.name, run.block(b.name), b.unit))
+    cones, bores = [], dict(sky.BODY_AXES)
+    for i, c in enumerate(_keep_out(sc)):
+        cones.append((np.asarray(c["direction_N"], float), np.deg2rad(c["half_angle_deg"]),
+                      True, c.get("name") or f"keep-out {i + 1}"))
+        b = np.asarray(c["boresight_B"], float)
+        bores.setdefault(f"boresight {c['boresight_B']}", b / np.linalg.norm(b))
+    q = run.block("q_BN")
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    title = sc.name if sc is not None else "closed-loop run"
+    return sky.animate_attitude(Path(out_dir) / "animation", run.t_s, q, boresights=bores,
+                                cones=cones, panels=panels[:4], title=title, frames=frames,
+                                fps=fps)

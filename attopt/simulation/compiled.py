@@ -19,8 +19,8 @@ import casadi as ca
 import numpy as np
 
 from attopt.dynamics.integrators import rk4_states
-from attopt.dynamics.symbolic import quat_conj_expr, quat_mul_expr
 from attopt.errors import NonFiniteError, SpecError
+from attopt.simulation.fastpath import mrp_error_expr, wheel_torque_bounds_expr
 
 __all__ = ["CompiledPDLoop"]
 
@@ -45,22 +45,11 @@ class CompiledPDLoop:
         xl = plant.x_layout
         x, t0 = ca.SX.sym("x", plant.n_x), ca.SX.sym("t0")
         q, w, h = x[xl["q_BN"]], x[xl["omega_B"]], x[xl["h_w"]]
-        qr = np.asarray(q_ref_BN, dtype=float)
-        qe = quat_mul_expr(quat_conj_expr(ca.DM(qr / np.linalg.norm(qr))), q)
-        qe = ca.if_else(qe[3] < 0, -qe, qe)
-        sigma = qe[0:3] / (1 + qe[3])
+        sigma = mrp_error_expr(q_ref_BN, q)
         T = -(K * sigma + P * w)
         A = np.asarray(wheels.axes_B, dtype=float)
         u = -ca.DM(np.linalg.pinv(A)) @ T
-        tmax = ca.DM(wheels.max_torque_Nm)
-        hi, lo = tmax, -tmax
-        if wheels.saturation_speed_rad_s is not None:
-            Om = h / ca.DM(wheels.spin_inertia_kg_m2) - ca.DM(A).T @ w
-            k = ca.DM(wheels.max_torque_Nm / (wheels.saturation_speed_rad_s
-                                             - wheels.knee_speed_rad_s))
-            sat = ca.DM(wheels.saturation_speed_rad_s)
-            hi = ca.fmin(hi, ca.fmax(k * (sat - Om), 0))
-            lo = ca.fmax(lo, ca.fmin(-k * (sat + Om), 0))
+        lo, hi = wheel_torque_bounds_expr(wheels, h, w)
         u = ca.fmin(ca.fmax(u, lo), hi)
         hmax = ca.DM(wheels.max_momentum_Nms)
         u = ca.if_else((h >= hmax) * (u > 0) + (h <= -hmax) * (u < 0), 0, u)

@@ -144,7 +144,17 @@ class SimulationRun:
         return self.x[:, self.plant.x_layout[name]]
 
     def input_block(self, name: str) -> np.ndarray:
+        """Plant input block by name, averaged over each recorded period (e.g. ``'tau_w'``)."""
         return self.u[:, self.plant.u_layout[name]]
+
+    def save(self, out_dir, *, plots: bool = True, force: bool = False,
+             animate: bool = False) -> dict:
+        """Write the run into the folder ``out_dir``, all or nothing; returns the summary
+        (:func:`attopt.simulation.run.save_run`: ``history.csv``/``.npz``, ``summary.json``,
+        the PNG plots unless ``plots=False``, ``animation.mp4``/``.gif`` with ``animate``).
+        An existing non-empty folder is refused unless ``force`` (:mod:`attopt.io`)."""
+        from attopt.simulation.run import save_run
+        return save_run(self, out_dir, plots=plots, force=force, animate=animate)
 
 
 class _LazyEnvironment:
@@ -193,11 +203,13 @@ class ClosedLoop:
     guidance : reference for the pointing error (None: no pointing error)
     failures : list of ``(part_name, index, t_s, detection_delay_s)``
     record_every : record one loop period in this many
+    fast_path : fly the periods with a closed-form loop body compiled in chunks
+        (:mod:`attopt.simulation.fastpath`; same results to rounding); False: all in Python
     """
 
     def __init__(self, plant, x0, dt_s, *, controllers, navigation, allocation=None,
                  hardware=None, environment=None, guidance=None, substeps=None, failures=(),
-                 record_every: int = 1, faults_log=()):
+                 record_every: int = 1, faults_log=(), fast_path: bool = True):
         self.plant = plant
         self.x0 = np.asarray(x0, dtype=float)
         self.truth = TruthSimulator(plant, dt_s, substeps)
@@ -223,6 +235,7 @@ class ClosedLoop:
         self.failures = [tuple(f) for f in failures]
         self.record_every = max(1, int(record_every))
         self.faults_log = list(faults_log)
+        self.fast_path = bool(fast_path)
 
     def run(self, duration_s: float, progress=None) -> SimulationRun:
         """Fly ``duration_s`` (s); ``progress(n)`` is called with the periods done (tqdm)."""
@@ -246,10 +259,60 @@ class ClosedLoop:
         n_u = pl.n_u
         wall0 = time.perf_counter()
         sub = self.truth.substeps
-        for k in range(K + 1):
+        fast, why = (None, "off")
+        if self.fast_path:
+            from attopt.simulation.fastpath import fast_path_for
+            fast, why = fast_path_for(self)
+        fstat = {"used": fast is not None, "reason": why, "periods": 0, "chunks": 0,
+                 "rejected": 0}
+        # the fast path stops before the first failure or reconfiguration
+        stops = [tf for _, _, hw in self.hardware.items for tf in hw.failures.values()]
+        stops += [p[0] for p in pending]
+        k_stop = K if not stops else min(K, int(np.floor(min(stops) / self.dt_s + 1e-9)))
+        next_try, backoff, probe = 0, 1, True
+        nav_env = self._full_env or self._field_only
+        k = 0
+        while k <= K:
+            if fast is not None and k >= next_try and k < k_stop:
+                t0w = time.perf_counter()
+                m, n_try, Xf, Uf, Tf, satf, dfc = fast.run(x, k, k_stop - k, probe)
+                fstat["chunks"] += 1
+                if m:
+                    if not np.all(np.isfinite(Xf)):
+                        raise NonFiniteError(f"truth state became non-finite after t = "
+                                             f"{k * self.dt_s:g} s")
+                    Xb = np.vstack([x[None, :], Xf[:-1]])
+                    ks = k + np.arange(m)
+                    sel = np.flatnonzero(ks % self.record_every == 0)
+                    rec["t"].extend((ks[sel] * self.dt_s).tolist())
+                    rec["x"].extend(Xb[sel])
+                    rec["q"].extend(Xb[sel][:, xl["q_BN"]])
+                    rec["w"].extend(Xb[sel][:, xl["omega_B"]])
+                    rec["s"].extend(np.zeros((len(sel), 3)))
+                    rec["u"].extend(Uf[sel])
+                    rec["T"].extend(Tf[sel])
+                    fast.hw.n_saturated += int(satf.sum())
+                    self.truth.max_norm_defect = max(self.truth.max_norm_defect,
+                                                     float(dfc.max()))
+                    fast.ctrl._t_prev = (k + m - 1) * self.dt_s
+                    x = Xf[-1].copy()
+                    k += m
+                    fstat["periods"] += m
+                    cname = self.controllers[0].name
+                    times[cname].extend([(time.perf_counter() - t0w) / m] * m)
+                    if progress is not None:
+                        progress(m)
+                if m < n_try:                   # a rejected period: through Python
+                    fstat["rejected"] += 1
+                    backoff = 1 if m else min(2 * backoff, 64)
+                    next_try = k + backoff
+                    probe = True
+                else:
+                    probe = False
+                continue
             t = k * self.dt_s
             env_now = _LazyEnvironment(self.environment, t, self._full_env, self._field_only)
-            est = self.navigation.estimate(t, x, env_now)
+            est = self.navigation.estimate(t, x, env_now if nav_env else None)
             while pending and pending[0][0] <= t + 1e-12:
                 _, part, idx = pending.pop(0)
                 if self.allocation is not None and self.allocation.kind in ("wheels", "pinv"):
@@ -288,6 +351,7 @@ class ClosedLoop:
             if k == K:
                 break
             x = self.truth.advance(x, U, t)
+            k += 1
             if progress is not None:
                 progress(1)
         wall = time.perf_counter() - wall0
@@ -299,7 +363,7 @@ class ClosedLoop:
                     "allocation_saturated": (0 if self.allocation is None
                                              else self.allocation.n_saturated),
                     "max_quaternion_norm_defect": self.truth.max_norm_defect,
-                    "rk4_step_s": self.truth.h_s}
+                    "rk4_step_s": self.truth.h_s, "fast_path": fstat}
         for c in self.controllers:
             extra = getattr(c, "counters", None)
             if callable(extra):

@@ -167,13 +167,23 @@ def histories(run: SimulationRun) -> dict:
     return cols
 
 
-def save_run(run: SimulationRun, out_dir, *, plots: bool = True, force: bool = False) -> dict:
-    """Write ``run`` into ``out_dir`` (all or nothing); returns the summary."""
+def save_run(run: SimulationRun, out_dir, *, plots: bool = True, force: bool = False,
+             animate: bool = False) -> dict:
+    """Write ``run`` into the folder ``out_dir``, all or nothing (:mod:`attopt.io`'s rule: a
+    non-empty folder is refused unless ``force``, then replaced atomically); returns the
+    summary. Files: the module docstring's; ``animate=True`` (with ``plots``) adds
+    ``animation.mp4``/``.gif`` (:func:`attopt.plots.simulation.animate_run`) when a writer
+    exists. ``summary['plots']`` lists the image files written."""
     s = summarise(run)
     with atomic_output_dir(out_dir, force=force) as tmp:
         write_histories(tmp / "history", histories(run))
-        write_json(tmp / "summary.json", s)
         if plots:
-            from attopt.plots.simulation import plot_run
-            plot_run(run, tmp)
+            from attopt.plots.simulation import animate_run, plot_run
+            files = plot_run(run, tmp)
+            if animate:
+                anim = animate_run(run, tmp)
+                s["animation"] = None if anim is None else anim.name
+                files.append(anim)
+            s["plots"] = sorted(f.name for f in files if f is not None)
+        write_json(tmp / "summary.json", s)
     return s
