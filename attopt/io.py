@@ -45,7 +45,7 @@ import numpy as np
 from attopt.errors import SpecError
 
 __all__ = ["OUTPUT_ROOT", "MAX_NAME_LENGTH", "sanitise_name", "default_output_dir",
-           "prepare_output_dir", "atomic_output_dir", "write_json", "write_histories", "write_arrays",
+           "prepare_output_dir", "atomic_output_dir", "atomic_file", "write_json", "write_histories", "write_arrays",
            "column_names", "unit_suffix", "jsonable"]
 
 OUTPUT_ROOT = Path("results")
@@ -228,6 +228,27 @@ def _commit(tmp: Path, out: Path, force: bool, option: str):
         os.rename(old, out)
         raise
     shutil.rmtree(old, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def atomic_file(path):
+    """Yield a temporary path beside ``path`` (same folder, hidden name ending ``.tmp``); on
+    normal exit it replaces ``path`` (``os.replace``: atomic on POSIX and Windows), on an
+    exception it is removed and ``path`` is untouched. For files updated inside a folder that
+    lives on (a campaign's per-run results); whole output folders use
+    :func:`atomic_output_dir`. The file gets the usual permissions (``0666`` less the
+    umask)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())      # mkstemp's 0600 would hide results from others
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 # --------------------------------------------------------------------------- JSON

@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from attopt.errors import SpecError
-from attopt.io import (MAX_NAME_LENGTH, atomic_output_dir, column_names, default_output_dir,
-                       prepare_output_dir, sanitise_name, unit_suffix, write_arrays,
-                       write_histories, write_json)
+from attopt.io import (MAX_NAME_LENGTH, atomic_file, atomic_output_dir, column_names,
+                       default_output_dir, prepare_output_dir, sanitise_name, unit_suffix,
+                       write_arrays, write_histories, write_json)
 
 
 # ------------------------------------------------------------------ names
@@ -186,3 +186,22 @@ def test_arrays_of_any_length_and_json(tmp_path):
                                      "d": float("inf")})
     assert json.loads((tmp_path / "s.json").read_text()) == {"a": None, "b": [0, 1], "c": True,
                                                              "d": None}
+
+
+def test_atomic_file_replaces_or_leaves_the_old_file(tmp_path):
+    target = tmp_path / "table.csv"
+    target.write_text("old")
+    with pytest.raises(RuntimeError):
+        with atomic_file(target) as tmp:
+            tmp.write_text("half")
+            raise RuntimeError("killed mid-write")
+    assert target.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == \
+        ["table.csv"]
+    with atomic_file(target) as tmp:
+        assert tmp.parent == tmp_path and tmp.name.startswith(".") and tmp.suffix == ".tmp"
+        tmp.write_text("new")
+        assert target.read_text() == "old"              # not visible before the rename
+    assert target.read_text() == "new" and len(list(tmp_path.iterdir())) == 1
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~mask   # not mkstemp's 0600

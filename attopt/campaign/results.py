@@ -17,8 +17,6 @@ demonstration would need.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,7 +24,7 @@ import numpy as np
 
 from attopt.campaign import stats
 from attopt.campaign.runners import FIGURE_UNITS
-from attopt.io import write_json
+from attopt.io import atomic_file, write_json
 
 __all__ = ["CampaignResult", "PERCENTILES", "TIMING_COLUMNS"]
 
@@ -268,11 +266,5 @@ def _finite(x):
 
 
 def _replace(path: Path, write):
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_file(path) as tmp:
         write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -17,15 +17,13 @@ campaign resumable.
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from attopt.errors import SpecError
-from attopt.io import jsonable
+from attopt.io import atomic_file, jsonable
 
 __all__ = ["RunStore"]
 
@@ -33,17 +31,8 @@ _RUN = re.compile(r"^run_(\d{6,})\.json$")
 
 
 def _write_atomic(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    with atomic_file(path) as tmp, open(tmp, "wb") as fh:
+        write(fh)
 
 
 def _json_bytes(data) -> bytes:
