@@ -236,8 +236,8 @@ def test_working_set_guess_solves_the_qp_or_is_refused():
     """The DAQP engine's closed-form solve on the shifted working set, along a closed loop whose
     QPs have saturated inputs and binding wheel-momentum rows (0.25 N m s): every accepted
     solution is feasible and no worse than qpsolvers' DAQP on the same QP (an independent
-    solve); the guess is used with active bounds, with active rows, and is refused (DAQP
-    then) when the working set changes."""
+    solve); the guess is used with active bounds, with active rows, and, when the working set
+    changes, is refused and corrected (working-set changes, or DAQP)."""
     import dataclasses
     import attopt.mpc.nmpc.qp as qp
     from attopt.actuators.wheels import WheelArraySpec, wheel_part
@@ -250,7 +250,7 @@ def test_working_set_guess_solves_the_qp_or_is_refused():
     ctl = NMPC(plant, spec, AttitudeReference(b2_target()))
     ref_eng = make_engine(ctl.formulation, spec, QPBackend.QPSOLVERS)
     eng = ctl.backend
-    seen = {"bounds": 0, "rows": 0, "refused": 0}
+    seen = {"bounds": 0, "rows": 0, "changed": 0, "refused": 0}
     orig = qp.DenseEngine.feedback
 
     def checked(self, data, dx0):
@@ -258,8 +258,9 @@ def test_working_set_guess_solves_the_qp_or_is_refused():
         if self is not eng:
             return res
         if res.detail.startswith("working set"):
-            T, lo, up, sense = data.fast
+            sense = self._sense  # the accepted working set
             n_v = self.condenser.n_v
+            seen["changed"] += "change" in res.detail
             seen["bounds"] += bool(np.any(sense[:n_v] & 1))
             seen["rows"] += bool(np.any(sense[n_v:] & 1))
             ref = ref_eng._solve(data, data.g0 + data.Gx @ dx0, data.lb0 - data.E @ dx0,
@@ -286,7 +287,8 @@ def test_working_set_guess_solves_the_qp_or_is_refused():
             x = np.asarray(sim(x, r.u, 0.5 * k, 0.5)).ravel()
     finally:
         qp.DenseEngine.feedback = orig
-    assert seen["bounds"] >= 3 and seen["rows"] >= 3 and seen["refused"] >= 1, seen
+    assert seen["bounds"] >= 3 and seen["rows"] >= 3, seen
+    assert seen["changed"] + seen["refused"] >= 2, seen
 
 
 def test_wrong_working_set_is_refused():
@@ -306,3 +308,22 @@ def test_wrong_working_set_is_refused():
     got = eng.feedback(data, np.zeros(11))
     assert got.ok and got.detail.startswith("daqp")
     np.testing.assert_allclose(got.dU, cold.dU, atol=1e-9)
+
+
+def test_working_set_one_change_short_is_corrected():
+    """The saturated first QP from rest: its solution's working set with one active bound
+    removed is refused, corrected by one working-set change, and gives the same solution."""
+    ctl = NMPC(b2_plant(), b2_spec(), AttitudeReference(b2_target()))
+    x = np.r_[0, 0, 0, 1.0, np.zeros(7)]
+    ctl._init_guess(0.0, x)
+    X, U, P = ctl._Xbar, ctl._Ubar, ctl._params(0.0)
+    eng = make_engine(ctl.formulation, b2_spec(), QPBackend.DAQP)
+    ref = eng.feedback(eng.prepare(X, U, P), np.zeros(11))
+    active = np.flatnonzero(eng._sense[:80] & 1)
+    assert ref.ok and active.size >= 40
+    sense = eng._sense.copy()
+    sense[active[active.size // 2]] = 0
+    eng._sense = sense
+    got = eng.feedback(eng.prepare(X, U, P), np.zeros(11))
+    assert got.ok and "1 change(s)" in got.detail, got.detail
+    np.testing.assert_allclose(got.dU, ref.dU, atol=1e-9)

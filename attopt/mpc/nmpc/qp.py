@@ -46,6 +46,9 @@ _PRIMAL_TOL = 1e-12
 _DUAL_TOL = 1e-12
 """Multipliers of the guessed working set must have the right sign to this tolerance."""
 
+MAX_FIXES = 4
+"""Working-set changes tried in the feedback when the guess is refused, before DAQP."""
+
 SCREEN = 0.25
 """Two-sided QP rows farther than this fraction of their range from both bounds at the
 linearisation point are left out of the DAQP set-up and checked after the solve (re-solved with
@@ -147,7 +150,8 @@ class DenseEngine:
         tp = _PRIMAL_TOL
         lo = np.concatenate([data.lbv - tp, data.lb0 - tp])
         up = np.concatenate([data.ubv + tp, data.ub0 + tp])
-        return T, lo, up, np.zeros_like(s)
+        empty = np.zeros(0, dtype=np.intp)
+        return T, lo, up, np.zeros_like(s), empty, empty
 
     def prepare(self, Xbar, Ubar, P):
         data = self.condenser.condense(Xbar, Ubar, P)  # NonFiniteError on NaN/Inf linearisations
@@ -161,7 +165,7 @@ class DenseEngine:
         return data
 
     # -- working-set guess: the QP solved in closed form on the shifted working set ----------
-    def _guess(self, data):
+    def _guess(self, data, s=None):
         """The QP's solution on the guessed working set (that of the previous step, shifted by
         one stage; cold: every slack at 0) as an affine function of ``z = [1, dx0]``, with
         the KKT conditions of the full QP as bounds on affine functions of ``z``:
@@ -171,7 +175,8 @@ class DenseEngine:
         conditions: it is the QP's (unique) solution. None when the reduced KKT system is
         singular or ill-conditioned."""
         n_v, nx = self.condenser.n_v, self.form.n_x
-        s = self._cold_guess if self._sense is None else self._sense
+        if s is None:
+            s = self._cold_guess if self._sense is None else self._sense
         act, low = (s & 1).astype(bool), (s & 2).astype(bool)
         ub_b = act[:n_v] & ~low[:n_v] & np.isfinite(data.ubv)
         lb_b = act[:n_v] & low[:n_v] & np.isfinite(data.lbv)
@@ -235,7 +240,30 @@ class DenseEngine:
         sense = np.zeros_like(s)
         sense[:n_v][ub_b], sense[:n_v][lb_b] = 1, 3
         sense[n_v:][ub_r], sense[n_v:][lb_r] = 1, 3
-        return T, lo, up, sense
+        return T, lo, up, sense, iA, iW
+
+    def _fix(self, sense, y, lo, up, iA, iW):
+        """One change of a refused working set (primal active-set step): add the most
+        violated bound or row on its violated side, else (primal feasible) drop the active
+        bound or row whose multiplier has the wrong sign by the most. None when nothing is
+        violated or ``y`` is not finite."""
+        if not np.all(np.isfinite(y)):
+            return None
+        n_v, nA, nW = self.condenser.n_v, iA.size, iW.size
+        over, under = y - up, lo - y
+        v = np.maximum(over, under)
+        s = sense.copy()
+        d = v[n_v:n_v + nA + nW].copy()
+        v[n_v:n_v + nA + nW] = -np.inf
+        j = int(np.argmax(v))
+        if v[j] > 0:
+            s[j if j < n_v else n_v + (j - n_v - nA - nW)] = 1 if over[j] > 0 else 3
+            return s
+        if d.size and d.max() > 0:
+            j = int(np.argmax(d))
+            s[iA[j] if j < nA else n_v + iW[j - nA]] = 0
+            return s
+        return None
 
     # -- DAQP: factorisation in the preparation, only g and the bounds in the feedback --------
     def _screen(self, data):
@@ -317,14 +345,23 @@ class DenseEngine:
         fast = getattr(data, "fast", None) if self.backend is QPBackend.DAQP else None
         v = None
         if fast is not None:  # the working-set guess, accepted when it meets the KKT conditions
-            T, lo, up, sense = fast
+            T, lo, up, sense, iA, iW = fast
             z = self._z
             z[1:] = dx0
-            y = T @ z
-            if (y >= lo).all() and (y <= up).all():
-                v = y[:self.condenser.n_v]
-                ok, detail, it = True, "working set of the shifted plan (KKT verified)", 0
-                self._sense, self._need_daqp = sense, False
+            for fix in range(MAX_FIXES + 1):
+                y = T @ z
+                if (y >= lo).all() and (y <= up).all():
+                    v = y[:self.condenser.n_v]
+                    ok, it = True, fix
+                    detail = ("working set of the shifted plan (KKT verified)" if fix == 0 else
+                              f"working set of the shifted plan, {fix} change(s) (KKT verified)")
+                    self._sense, self._need_daqp = sense, False
+                    break
+                new = self._fix(sense, y, lo, up, iA, iW) if fix < MAX_FIXES else None
+                fast = None if new is None else self._guess(data, new)
+                if fast is None:
+                    break
+                T, lo, up, sense, iA, iW = fast
         if v is None:
             self._need_daqp = True
             g = data.g0 + data.Gx @ dx0
