@@ -41,13 +41,17 @@ def _no_solve(*a, **k):
 
 # ------------------------------------------------------------------ shared options
 
-def test_every_command_has_verbose_and_quiet():
+def test_every_command_has_verbose_and_quiet(capsys):
+    from attopt.cli import COMMAND_MODULES
+    names = [m.rsplit(".", 1)[1] for m in COMMAND_MODULES]
+    assert {"solve", "check", "estimate", "campaign", "simulate"} <= set(names)
+    for name in names:                                  # through the public --help text
+        with pytest.raises(SystemExit) as e:
+            main([name, "--help"])
+        assert e.value.code == 0
+        text = capsys.readouterr().out
+        assert "-v, --verbose" in text and "-q, --quiet" in text, name
     parser = build_parser()
-    sub = next(a for a in parser._actions if a.dest == "command")  # argparse has no public API
-    assert {"solve", "check", "estimate"} <= set(sub.choices)
-    for name, p in sub.choices.items():
-        opts = {s for a in p._actions for s in a.option_strings}
-        assert {"-v", "--verbose", "-q", "--quiet"} <= opts, name
     a = parser.parse_args(["-v", "check", "x.yaml"])
     assert a.verbose == 1
     a = parser.parse_args(["check", "x.yaml", "-vv"])
@@ -121,6 +125,21 @@ def test_check_registry_is_extensible(tmp_path, capsys, monkeypatch):
     assert detect_kind(yaml.safe_load(f.read_text())).name == "toy"
     assert main(["check", str(f)]) == 0
     assert "toy file 'toy'" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("command,path,runs_with", [
+    ("solve", EST, "attopt estimate"),
+    ("estimate", B1A, "attopt solve"),
+    ("solve", PROBLEMS / "sim_rw_slew_pd.yaml", "attopt simulate"),
+    ("solve", PROBLEMS / "campaign_b1b_open_loop.yaml", "attopt campaign"),
+    ("campaign", PROBLEMS / "campaign_single_axis_nominal.yaml", "attopt solve")])
+def test_a_file_of_another_kind_names_the_command_that_runs_it(command, path, runs_with,
+                                                               tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main([command, str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{runs_with} {path}" in err and "not a" in err
+    assert not out.exists()
 
 
 class _Toy:
@@ -255,6 +274,30 @@ def test_progress_only_when_asked(tmp_path, capsys):
     assert main(["solve", str(f), "--out", str(tmp_path / "b"), "--no-plots", "-v"]) == 0
     err = capsys.readouterr().err
     assert "start 1 of 2" in err and "start 2 of 2" in err and "elapsed" in err
+
+
+def test_campaign_verbosity(tmp_path, capsys):
+    """-q: nothing on stdout, the unmet requirement on stderr, exit 1; -v on a pipe: progress
+    lines with runs done, failures and ETA; default on a pipe: the summary only."""
+    camp = tmp_path / "c.yaml"
+    camp.write_text(yaml.safe_dump({
+        "name": "v", "nominal": str(PROBLEMS / "campaign_single_axis_nominal.yaml"),
+        "kind": "slew", "seed": 3, "runs": 4, "slew": {"mode": "eigenaxis"},
+        "dispersions": {"spacecraft.inertia_kg_m2": {
+            "type": "inertia", "moments_half_width_fraction": [0, 0, 0.2]}},
+        "requirements": [{"figure": "eigenaxis_time_s", "max": 100.0}],
+        "output": {"plots": False}}))
+    args = ["campaign", str(camp), "--workers", "1"]
+    assert main(args + ["--out", str(tmp_path / "a"), "-q"]) == 1    # 4 runs show no 99.73 %
+    cap = capsys.readouterr()
+    assert cap.out == "" and cap.err.count("\n") == 1 and "not met" in cap.err
+    assert main(args + ["--out", str(tmp_path / "b"), "-v"]) == 1
+    cap = capsys.readouterr()
+    assert "runs 4/4 done, 0 failed" in cap.err and "ETA" in cap.err
+    assert "eigenaxis_time_s: mean" in cap.out
+    assert main(args + ["--out", str(tmp_path / "c")]) == 1
+    cap = capsys.readouterr()
+    assert cap.err == "" and "requirement" in cap.out
 
 
 def test_estimate_default_out_and_force(tmp_path, monkeypatch, capsys):

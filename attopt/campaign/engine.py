@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import enum
+import logging
 import multiprocessing
 import os
 import sys
@@ -33,6 +34,8 @@ from attopt.campaign.runners import evaluate, prepare
 from attopt.errors import AttoptError, SpecError
 
 __all__ = ["RunStatus", "RunRecord", "run_one", "execute", "default_workers", "WorkerLost"]
+
+_log = logging.getLogger("attopt.campaign")
 
 
 class WorkerLost(AttoptError, RuntimeError):
@@ -289,15 +292,29 @@ def execute(campaign, out_dir, *, runs: int | None = None, workers: int | None =
     todo = [i for i in range(n) if i not in done]
     failed0 = store.count_failed(done)
     bar = _progress(n, len(done), failed0, progress)
+    # no terminal for the bar (a pipe, a batch job): progress lines on the attopt logger,
+    # shown by `attopt campaign -v` (INFO), silent otherwise
+    log_every = max(1, len(todo) // 20) if progress and (bar is None or bar.disable) else 0
     failures = [failed0]
+    finished = [0]
+    t_start = time.perf_counter()
+    if log_every and todo:
+        _log.info("campaign '%s': %d runs to do (%d already in %s)", campaign.name, len(todo),
+                  len(done), out_dir)
 
     def on_record(rec):
         store.write(rec)
+        finished[0] += 1
         if not rec.ok:
             failures[0] += 1
         if bar is not None:
             bar.update(1)
             bar.set_postfix(failed=failures[0], refresh=False)
+        if log_every and (finished[0] % log_every == 0 or finished[0] == len(todo)):
+            el = time.perf_counter() - t_start
+            eta = el / finished[0] * (len(todo) - finished[0])
+            _log.info("runs %d/%d done, %d failed, elapsed %.0f s, ETA %.0f s",
+                      len(done) + finished[0], n, failures[0], el, eta)
 
     try:
         if todo:

@@ -66,7 +66,7 @@ def _run(args) -> int:
         print(f"attopt {args.command}: {err}", file=sys.stderr)
         return EXIT_SOLVER
     except AttoptError as err:
-        print(f"attopt {args.command}: error: {err}", file=sys.stderr)
+        print(f"attopt {args.command}: error: {_wrong_kind(args) or err}", file=sys.stderr)
         return EXIT_INPUT
     except OSError as err:
         where = f" ({err.filename})" if getattr(err, "filename", None) else ""
@@ -75,6 +75,40 @@ def _run(args) -> int:
     except KeyboardInterrupt:
         print(f"attopt {args.command}: interrupted; nothing written", file=sys.stderr)
         return 130
+
+
+_COMMAND_KIND = {"solve": "problem", "estimate": "scenario", "simulate": "scenario",
+                 "campaign": "campaign"}
+"""The file kind (:data:`attopt.cli.check.FILE_KINDS`) each running command takes."""
+
+
+def _wrong_kind(args) -> str | None:
+    """One line for a file of another kind than the command takes (``attopt solve`` on an
+    estimation scenario), naming the command that runs it; None when the kind is right or
+    cannot be told (then the loader's own message stands)."""
+    want = _COMMAND_KIND.get(getattr(args, "command", None))
+    path = getattr(args, "file", None)
+    if want is None or path is None:
+        return None
+    from attopt.cli.check import FILE_KINDS, detect_kind
+    from attopt.problem.yaml_io import read_yaml
+    try:
+        data = read_yaml(path)
+        got = detect_kind(data, str(path))
+    except (AttoptError, OSError):
+        return None
+    if got.name == want:
+        return None
+    title = {k.name: k.title for k in FILE_KINDS}
+    run = {"problem": f"run it with 'attopt solve {path}'",
+           "campaign": f"run it with 'attopt campaign {path} --out DIR'",
+           "scenario": (f"run it with 'attopt simulate {path}'" if "controller" in data
+                        else f"run it with 'attopt estimate {path}'")}.get(
+        got.name, "a scenario file names it")
+    if want == "campaign" and got.name in ("problem", "scenario"):
+        run += "; a campaign file names it as its 'nominal'"
+    return (f"{path}: this is a {got.title}, not a {title.get(want, want)}: {run} "
+            "('attopt check' validates any kind)")
 
 
 if __name__ == "__main__":  # pragma: no cover

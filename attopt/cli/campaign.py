@@ -72,17 +72,25 @@ def run(args) -> int:
         index = _positive_int("--run")(args.run)
         campaign = load_campaign(args.file)
         rec = reproduce(campaign, index, args.out)
-        _print_single(args, rec)
+        if not getattr(args, "quiet", False) or not rec.ok:
+            _print_single(args, rec)
         return 0 if rec.ok else 1
     campaign = load_campaign(args.file)
+    quiet = bool(getattr(args, "quiet", False))
     try:
         result = execute(campaign, args.out, runs=runs, workers=workers,
-                         scheduler=args.scheduler, progress=not args.no_progress,
+                         scheduler=args.scheduler, progress=not (args.no_progress or quiet),
                          force=args.force, retry_failed=args.retry_failed)
     except WorkerLost as err:
         print(f"attopt campaign: {err}", file=sys.stderr)
         return 1
     s = result.save(args.out, plots=False if args.no_plots else None)
+    if quiet:                                   # errors only: the requirements not met
+        for q in s["requirements"]:
+            if not q["passed"]:
+                print(f"attopt campaign: requirement '{q['name']}' not met: {q['detail']}",
+                      file=sys.stderr)
+        return 0 if s["all_requirements_passed"] else 1
     print(f"{args.file}: '{s['campaign']}' ({s['kind']}), {s['runs']} runs, {s['failed']} "
           f"failed -> {args.out}")
     for name, st in s["figures"].items():
