@@ -24,6 +24,7 @@ from attopt.mpc.nmpc.fallback import SafeLaw
 from attopt.mpc.nmpc.formulation import build_formulation
 from attopt.mpc.nmpc.nlp import OCPNLP
 from attopt.mpc.nmpc.qp import make_engine
+from attopt.mpc.nmpc.reference import AttitudeReference
 from attopt.mpc.nmpc.result import Fallback, NMPCStep, StepStatus
 from attopt.mpc.nmpc.rti import condensed_qp_function, prepare_function
 from attopt.mpc.nmpc.spec import NMPCSolver, NMPCSpec
@@ -95,6 +96,13 @@ class NMPC:
                                  f"{X.shape}, {U.shape}", field="reference")
         self.reference = reference
         self._data = None  # parameters changed: re-prepare
+        # a fixed attitude (frozen dataclass) samples the same rows at every time: keep them
+        self._const_params = None
+        if type(reference) is AttitudeReference:
+            N = self.spec.horizon_intervals
+            Xr, Ur = reference.sample(np.zeros(N + 1), self.plant)
+            self._const_params = np.hstack([np.zeros((N + 1, 1)), Xr, Ur])
+            self._tk = self.spec.dt_s * np.arange(N + 1)
 
     def reset(self, X_guess=None, U_guess=None) -> None:
         """Forget the warm start, the plan and the counters; optionally give an initial guess
@@ -236,9 +244,9 @@ class NMPC:
         shift = getattr(self._engine or self._nlp, "shift_warm_start", None)
         if shift is not None:
             shift()
-        self._Xbar = np.vstack([X[1:], X[-1:]])
-        self._Ubar = np.vstack([U[1:], U[-1:]])
-        self._Sbar = np.vstack([S[1:], S[-1:]]) if S.size else S
+        self._Xbar = np.concatenate((X[1:], X[-1:]))
+        self._Ubar = np.concatenate((U[1:], U[-1:]))
+        self._Sbar = np.concatenate((S[1:], S[-1:])) if S.size else S
         self._t_next = t_s + self.spec.dt_s
         self._data = None
 
@@ -295,6 +303,10 @@ class NMPC:
 
     def _params(self, t0):
         """Node parameters (N+1, n_p): ``[t_k, x_ref(t_k), u_ref(t_k)]``, ``t_k = t0 + k dt``."""
+        if self._const_params is not None:
+            P = self._const_params.copy()
+            np.add(self._tk, t0, out=P[:, 0])
+            return P
         N = self.spec.horizon_intervals
         tk = t0 + self.spec.dt_s * np.arange(N + 1)
         X, U = self.reference.sample(tk, self.plant)

@@ -46,6 +46,7 @@ _PRIMAL_TOL = 1e-12
 _DUAL_TOL = 1e-12
 """Multipliers of the guessed working set must have the right sign to this tolerance."""
 
+_EMPTY = np.zeros(0, dtype=np.intp)
 MAX_FIXES = 4
 """Working-set changes tried in the feedback when the guess is refused, before DAQP."""
 
@@ -111,6 +112,8 @@ class DenseEngine:
         kh, kc, ks = (int(keep[:nh].sum()), int(keep[nh:nh + ncn].sum()),
                       int(keep[nh + ncn:].sum()))
         o = c.n_v
+        self._zero_sense = self._cold.copy()
+        self._zero_sense.setflags(write=False)  # shift_warm_start copies
         self._cold_guess = self._cold.copy()
         self._cold_guess[N * nu:c.n_v] = 3  # every slack at its lower bound 0
         self._z = np.zeros(form.n_x + 1)
@@ -147,11 +150,11 @@ class DenseEngine:
         T = np.concatenate([V, R], axis=0)
         if not np.isfinite(T).all():
             return None
-        tp = _PRIMAL_TOL
-        lo = np.concatenate([data.lbv - tp, data.lb0 - tp])
-        up = np.concatenate([data.ubv + tp, data.ub0 + tp])
-        empty = np.zeros(0, dtype=np.intp)
-        return T, lo, up, np.zeros_like(s), empty, empty
+        lo = np.concatenate((data.lbv, data.lb0))
+        lo -= _PRIMAL_TOL
+        up = np.concatenate((data.ubv, data.ub0))
+        up += _PRIMAL_TOL
+        return T, lo, up, self._zero_sense, _EMPTY, _EMPTY
 
     def prepare(self, Xbar, Ubar, P):
         data = self.condenser.condense(Xbar, Ubar, P)  # NonFiniteError on NaN/Inf linearisations
