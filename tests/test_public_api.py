@@ -25,9 +25,13 @@ _DIMENSIONLESS = {"n", "k", "tol", "tolerance", "rtol", "atol", "seed", "samples
                   "count", "max_iter", "index", "order", "degree", "axis", "alpha", "gain",
                   "confidence", "probability", "percentile", "eps", "fraction", "ratio",
                   "second", "scale", "weight", "p", "q", "level", "margin"}
-# a unit (or the statement that there is none) in a docstring
-_UNIT_TEXT = re.compile(r"\b(rad|deg|s|ms|m|km|kg|N|Nm|A|T|nT|Hz|arcsec|SI|dimensionless|"
-                        r"unitless|fraction)\b|\(-\)|rad/s|N m|m/s|\^2")
+# a unit (or the statement that there is none) in a docstring. One-letter units (s, m, N, A,
+# T) count only in brackets or after "in" ("(s)", "[N m]", "in s"): as bare words they match
+# "A run ...", "the run's" and would pass any docstring.
+_UNIT_TEXT = re.compile(r"\b(rad|deg|ms|km|kg|Nm|Nms|nT|uT|Hz|arcsec|SI|dimensionless|unitless|"
+                        r"fraction|magnitudes?|seconds?|metres?|radians?|degrees?)\b|\(-\)|"
+                        r"rad/s|N m|m/s|A m|\^2|[(\[,] ?(s|m|N|A|T|J|W|K)[)\],]|"
+                        r"\bin (s|m|N|A|T)\b")
 
 
 def _modules():
@@ -118,3 +122,10 @@ def test_units_stated_where_relevant(mod):
         if physical and not _UNIT_TEXT.search(inspect.getdoc(obj) or ""):
             bad.append((name, physical))
     assert not bad, f"{mod.__name__}: units not stated for {bad}"
+
+
+def test_unit_rule_can_fail():
+    """The docstring rule refuses prose without a unit (a bare "A" or "'s" is not one)."""
+    assert not _UNIT_TEXT.search("A run's limit, scaled by the gain.")
+    for ok in ("limit (N m)", "period in s", "rate [rad/s]", "time (s)", "dimensionless"):
+        assert _UNIT_TEXT.search(ok), ok

@@ -288,7 +288,7 @@ def execute(campaign, out_dir, *, runs: int | None = None, workers: int | None =
     store = RunStore.open(out_dir, campaign, force=force)
     done = store.done(n)
     if retry_failed:
-        done = {i for i in done if store.read(i).get("status") == "ok"}
+        done = {i for i in done if RunStatus(store.read(i)["status"]) is RunStatus.OK}
     todo = [i for i in range(n) if i not in done]
     failed0 = store.count_failed(done)
     bar = _progress(n, len(done), failed0, progress)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from attopt.campaign import stats
+from attopt.campaign.engine import RunStatus
 from attopt.campaign.runners import FIGURE_UNITS
 from attopt.io import atomic_file, write_json
 
@@ -105,7 +106,7 @@ class CampaignResult:
 
     @property
     def n_failed(self) -> int:
-        return sum(1 for r in self.records if r["status"] != "ok")
+        return sum(1 for r in self.records if RunStatus(r["status"]) is not RunStatus.OK)
 
     # ---- statistics ---------------------------------------------------------------------------
     def _worst_direction(self, figure: str) -> str:
@@ -227,7 +228,7 @@ class CampaignResult:
         c = self.campaign
         fails = [{"run": r["run"], "seed": r["seed"], "spawn_key": r["spawn_key"],
                   "error_type": r["error_type"], "detail": r["detail"]}
-                 for r in self.records if r["status"] != "ok"]
+                 for r in self.records if RunStatus(r["status"]) is not RunStatus.OK]
         return {"campaign": c.name, "description": c.description, "source": c.source,
                 "nominal": c.nominal_source, "kind": c.kind,
                 "mode": c.slew_mode if c.kind == "slew" else None, "seed": c.seed,

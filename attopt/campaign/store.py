@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from attopt.campaign.engine import RunStatus
 from attopt.errors import SpecError
 from attopt.io import atomic_file, jsonable
 
@@ -108,7 +109,8 @@ class RunStore:
         return out
 
     def count_failed(self, indices) -> int:
-        return sum(1 for i in indices if self.read(i).get("status") != "ok")
+        return sum(1 for i in indices
+                   if RunStatus(self.read(i)["status"]) is not RunStatus.OK)
 
     def write(self, rec) -> None:
         """Write one :class:`~attopt.campaign.engine.RunRecord` (histories first, JSON last)."""

@@ -11,6 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+
+from attopt.campaign.engine import RunStatus
+
 __all__ = ["plot_campaign", "envelope"]
 
 
@@ -37,7 +40,7 @@ def envelope(histories: list, name: str, points: int = 300, percentiles=(50, 90,
 def _envelopes(result, path: Path):
     store = result.store
     hists = [h for h in (store.histories(r["run"]) for r in result.records
-                         if r["status"] == "ok") if h]
+                         if RunStatus(r["status"]) is RunStatus.OK) if h]
     if not hists:
         return None
     names = [k for k in hists[0] if k != "t_s"]

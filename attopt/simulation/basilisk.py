@@ -23,7 +23,9 @@ def basilisk_wheel_pd(J_attopt, A, Js, K, P, q_target_BN, *, omega0_wheels=None,
                       record_dt=None, ISC=None):
     """Fly the PD slew in Basilisk; returns ``(t_s, sigma_BN, omega_BN_B, wheel_speeds,
     wall_s)`` recorded every ``record_dt`` (default ``dt_fsw``), ``wall_s`` the time of
-    ``ExecuteSimulation``. ``ISC``: the flight software's inertia (default ``J_attopt``)."""
+    ``ExecuteSimulation``. ``ISC``: the flight software's inertia (default ``J_attopt``).
+    Units: ``u_max`` wheel torque limit (N m), ``h_max`` wheel momentum limit (N m s),
+    ``dt_dyn``, ``dt_fsw``, ``t_end``, ``record_dt`` in s."""
     from Basilisk.architecture import messaging
     from Basilisk.fswAlgorithms import attTrackingError, inertial3D, mrpFeedback, rwMotorTorque
     from Basilisk.simulation import reactionWheelStateEffector, simpleNav, spacecraft

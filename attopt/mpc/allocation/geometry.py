@@ -105,7 +105,8 @@ def ray_scale(C, h, T):
 
 def lp_scale(T, M, lo, hi, cap=1.0):
     """Largest ``s in [0, cap]`` with ``M u = s T``, ``lo <= u <= hi``, by the HiGHS LP (for
-    sets whose facets are too many to enumerate). 0 if the LP fails."""
+    sets whose facets are too many to enumerate). 0 if the LP fails. ``s`` and ``cap`` are
+    dimensionless (a scale of ``T``)."""
     from scipy.optimize import linprog
     n = M.shape[1]
     res = linprog(np.r_[np.zeros(n), -1.0], A_eq=np.hstack([M, -np.asarray(T)[:, None]]),
