@@ -91,6 +91,37 @@ def _wrapper(fn: ca.Function, cname: str, args: list, ret_names: list) -> str:
     return "\n".join(lines) + f"\nint {cname}({sig})\n{{\n" + "\n".join(body) + "\n}\n"
 
 
+def _structure(form) -> dict:
+    """Structural sparsity of the stage Jacobians A, B (CSC and CSR index arrays) and the rows
+    of G_k the constraint rows need: the columns of Hx, Cx, CSx, closed under A's rows."""
+    sa = form.stage.sparsity_out(form.stage.index_out("A"))
+    sb = form.stage.sparsity_out(form.stage.index_out("B"))
+    nx = form.n_x
+    if sa.nnz() == 0:        # C arrays may not be empty: one explicit zero entry of A
+        sa = ca.Sparsity.triplet(nx, nx, [0], [0])
+    if sb.nnz() == 0:
+        sb = ca.Sparsity.triplet(nx, form.n_u, [0], [0])
+    sat = sa.T
+    need = set()
+    for fn, name in ((form.stage, "Hx"), (form.node, "Cx"), (form.node, "CSx")):
+        need.update(int(c) for c in fn.sparsity_out(fn.index_out(name)).get_col())
+    rows_of = {i: [int(c) for c in sat.row()[sat.colind()[i]:sat.colind()[i + 1]]]
+               for i in range(nx)}
+    grow = True
+    while grow:
+        extra = {c for i in need for c in rows_of[i]} - need
+        need |= extra
+        grow = bool(extra)
+    gs = sorted(need)
+    pos = np.full(nx, -1)
+    pos[gs] = np.arange(len(gs))
+    return {"nnz_a": sa.nnz(), "nnz_b": sb.nnz(), "ngs": len(gs),
+            "a_colptr": sa.colind(), "a_row": sa.row(),
+            "a_rowptr": sat.colind(), "a_col": sat.row(),
+            "b_colptr": sb.colind(), "b_row": sb.row(),
+            "gs_row": gs if gs else [0], "gs_pos": pos}
+
+
 def nmpc_sources(form, *, spec=None, safe_law=None, x_ref=None, u_ref=None, plant_step=None,
                  driver_steps: int = 120, x0=None) -> dict:
     """``{file name: text}`` of the generated NMPC files (module docstring).
@@ -123,6 +154,7 @@ def nmpc_sources(form, *, spec=None, safe_law=None, x_ref=None, u_ref=None, plan
     index = np.where(keep, np.cumsum(keep) - 1, -1)
     nrow = int(keep.sum())
     iq, iw = 0, 4   # q_BN and omega_B blocks lead every plant layout (attopt.dynamics.plant)
+    sp = _structure(form)
     model = _codegen(fns)
     model += "\n/* ---- wrappers with static work arrays (one call at a time) ---- */\n"
     model += _wrapper(stage, "nmpc_eval_stage", ["x", "u", "p", "xn"],
@@ -168,6 +200,19 @@ def nmpc_sources(form, *, spec=None, safe_law=None, x_ref=None, u_ref=None, plan
 #define NMPC_QUAT_TOL AT_LIT({float(spec.quaternion_tolerance)!r})
 #define NMPC_FB_GAIN AT_LIT({float(spec.fallback.rate_gain_1_s)!r})
 #define NMPC_FB_MAX_SHIFTED {int(spec.fallback.max_shifted_steps)}
+/* structural sparsity of the stage Jacobians (CasADi's, before densifying), used by the
+ * condensing: A (NX x NX) and B (NX x NU) by columns (CSC) and A by rows (CSR); the state rows
+ * NMPC_NGS of the prediction matrix G_k that the constraint rows (Hx, Cx, CSx) read, closed
+ * under A (their next values depend only on themselves), with their positions */
+#define NMPC_NNZ_A {sp['nnz_a']}
+#define NMPC_NNZ_B {sp['nnz_b']}
+#define NMPC_NGS {sp['ngs']}
+#define NMPC_NGS1 {one(sp['ngs'])}
+
+extern const int nmpc_a_colptr[NMPC_NX + 1], nmpc_a_row[NMPC_NNZ_A];
+extern const int nmpc_a_rowptr[NMPC_NX + 1], nmpc_a_col[NMPC_NNZ_A];
+extern const int nmpc_b_colptr[NMPC_NU + 1], nmpc_b_row[NMPC_NNZ_B];
+extern const int nmpc_gs_row[NMPC_NGS1], nmpc_gs_pos[NMPC_NX];
 
 extern const at_real nmpc_u_lo[NMPC_NU], nmpc_u_up[NMPC_NU];
 extern const at_real nmpc_row_lo[{one(lo.size)}], nmpc_row_up[{one(lo.size)}];
@@ -192,6 +237,14 @@ const at_real nmpc_row_lo[{one(lo.size)}] = {_arr(lo)};
 const at_real nmpc_row_up[{one(lo.size)}] = {_arr(up)};
 const int nmpc_row_index[{one(lo.size)}] = {_arr(index, "int")};
 const at_real nmpc_x_ref[NMPC_NX] = {_arr(xr)};
+const int nmpc_a_colptr[NMPC_NX + 1] = {_arr(sp['a_colptr'], "int")};
+const int nmpc_a_row[NMPC_NNZ_A] = {_arr(sp['a_row'], "int")};
+const int nmpc_a_rowptr[NMPC_NX + 1] = {_arr(sp['a_rowptr'], "int")};
+const int nmpc_a_col[NMPC_NNZ_A] = {_arr(sp['a_col'], "int")};
+const int nmpc_b_colptr[NMPC_NU + 1] = {_arr(sp['b_colptr'], "int")};
+const int nmpc_b_row[NMPC_NNZ_B] = {_arr(sp['b_row'], "int")};
+const int nmpc_gs_row[NMPC_NGS1] = {_arr(sp['gs_row'], "int")};
+const int nmpc_gs_pos[NMPC_NX] = {_arr(sp['gs_pos'], "int")};
 const at_real nmpc_u_ref[NMPC_NU] = {_arr(ur)};
 """
     if safe_law is None:

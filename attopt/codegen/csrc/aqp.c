@@ -315,15 +315,35 @@ int aqp_factor(const at_real *H, int n, at_real *work)
     return chol_L(H, n, L, work) ? AQP_OK : AQP_NOT_CONVEX;
 }
 
+/* factored solve without H: 1/2 x'Hx + g'x with 1/2 x'Hx = 1/2 |L'x|^2 (L lower, row-major);
+ * the step direction z is no longer needed and holds L'x */
+static at_real objective_from_factor(const aqp_problem *P, const at_real *x, aqp_ws *w)
+{
+    const int n = P->n;
+    at_real *ltx = w->z, f = AT_LIT(0.0);
+    int i, j;
+    for (j = 0; j < n; ++j) ltx[j] = AT_LIT(0.0);
+    for (i = 0; i < n; ++i) {
+        const at_real *Li = w->L + (size_t)i * (size_t)n;
+        for (j = 0; j <= i; ++j) ltx[j] += Li[j] * x[i];
+    }
+    for (j = 0; j < n; ++j) f += AT_LIT(0.5) * ltx[j] * ltx[j] + P->g[j] * x[j];
+    return f;
+}
+
 static void finish(const aqp_problem *P, const at_real *x, aqp_ws *w, aqp_info *info)
 {
     const int n = P->n;
     int i, j;
     at_real f = AT_LIT(0.0), viol = AT_LIT(0.0);
-    for (i = 0; i < n; ++i) {
-        at_real hx = AT_LIT(0.0);
-        for (j = 0; j < n; ++j) hx += P->H[(size_t)i * (size_t)n + (size_t)j] * x[j];
-        f += x[i] * (AT_LIT(0.5) * hx + P->g[i]);
+    if (P->H != 0) {
+        for (i = 0; i < n; ++i) {
+            at_real hx = AT_LIT(0.0);
+            for (j = 0; j < n; ++j) hx += P->H[(size_t)i * (size_t)n + (size_t)j] * x[j];
+            f += x[i] * (AT_LIT(0.5) * hx + P->g[i]);
+        }
+    } else {
+        f = objective_from_factor(P, x, w);
     }
     for (i = 0; i < P->meq; ++i) {
         at_real v = -P->beq[i];
@@ -399,6 +419,10 @@ int aqp_solve(const aqp_problem *P, const aqp_settings *set, at_real *x, at_real
         if (P->ubA != 0 && P->ubA[i] <= -AT_INF) info->status = AQP_INFEASIBLE;
     }
     if (info->status != AQP_OK) return info->status;
+    if (!set->factored && P->H == 0) {     /* H may be left out only with its factor given */
+        info->status = AQP_BAD_DIMENSION;
+        return info->status;
+    }
     if (!set->factored && !chol_L(P->H, n, w.L, w.J)) {
         info->status = AQP_NOT_CONVEX;
         return info->status;

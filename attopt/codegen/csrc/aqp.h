@@ -34,7 +34,9 @@ typedef struct {
     int n;              /* variables */
     int meq;            /* equality rows */
     int m;              /* general inequality rows */
-    const at_real *H;   /* n x n, row-major, only read */
+    const at_real *H;   /* n x n, row-major, only read; may be 0 with settings.factored = 1
+                         * (the factor of aqp_factor is all the solve needs; the objective
+                         * is then computed from it) */
     const at_real *g;   /* n */
     const at_real *Aeq; /* meq x n (may be 0 when meq = 0) */
     const at_real *beq; /* meq */
@@ -66,6 +68,8 @@ aqp_settings aqp_default_settings(int n, int m);
 /* Factor H once (Cholesky, then J = L^-T) into work, for solves with settings.factored = 1
  * (e.g. in the preparation phase of an MPC step, before the state is known) */
 int aqp_factor(const at_real *H, int n, at_real *work);
+/* (H may be work itself, i.e. the matrix written into the first n x n entries of the workspace:
+ *  the factorisation then runs in place and no separate copy of H is needed) */
 
 /* Solve; x (n) receives the solution (or the last iterate, see status).  Returns info.status. */
 int aqp_solve(const aqp_problem *prob, const aqp_settings *set, at_real *x, at_real *work,

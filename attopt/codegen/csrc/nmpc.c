@@ -1,9 +1,17 @@
 /* nmpc.c -- RTI step of attopt.mpc.nmpc in C99 (see nmpc.h and attopt/mpc/nmpc/rti.py).
  * Static storage only; every loop bounded by the problem sizes or the QP iteration cap.
  *
- * Condensing exploits the structure of G_k: its columns of du_j, j >= k, are zero, so node k
- * only touches the first NX + k NU columns (plus the constant column).  The sums are the same
- * as in rti.py up to the order of the floating-point additions. */
+ * Condensing (the sums of rti.py up to the order of the floating-point additions):
+ *  - the cost part by a backward recursion, without forming the prediction matrices G_k:
+ *    W_N = R_N'R_N, W_k = R_k'R_k + A_k'W_{k+1}A_k, w_N = R_N'(R_N c_N + r_N),
+ *    w_k = R_k'(R_k c_k + r_k) + A_k'w_{k+1} (c_k the free response, c_{k+1} = A_k c_k + d_k);
+ *    then H_ij = 2 B_i' A_{i+1}' ... A_j' W_{j+1} B_j (+ 2 Ru'Ru on the diagonal blocks),
+ *    G_U,j = 2 (A_0' ... A_j' W_{j+1} B_j)', g_U,j = 2 B_j' w_{j+1} + 2 Ru'ru: one column block
+ *    Z = W_{j+1} B_j carried back through A_i' (O(N^2 nnz(A) nu) instead of the O(N^3) of
+ *    sum M_k'M_k);
+ *  - the constraint rows from the rows of G_k they read only (NMPC_NGS rows, closed under A;
+ *    for attitude plants the wheel momenta), whose columns of du_j, j >= k, are zero;
+ *  - every product skips the structural zeros of A and B (index arrays of nmpc_problem.h). */
 #include "nmpc.h"
 
 #include <string.h>
@@ -21,12 +29,12 @@
 static at_real s_A[NMPC_N][NMPC_NX * NMPC_NX];
 static at_real s_B[NMPC_N][NMPC_NX * NMPC_NU];
 static at_real s_d[NMPC_N][NMPC_NX];
+static at_real s_R[NMPC_N + 1][NMPC_NR * NMPC_NX];   /* cost Jacobian of node k (k >= 1) */
+static at_real s_r[NMPC_N + 1][NMPC_NR];
+static at_real s_c[(NMPC_N + 1) * NMPC_NX];          /* free response c_k */
 /* condensed QP */
-static at_real s_G[2][NMPC_NX * NCOL];
-static at_real s_M[NMPC_NR * NCOL];
+static at_real s_GS[2][NMPC_NGS1 * NCOL];            /* rows nmpc_gs_row of G_k, G_{k+1} */
 static at_real s_RtR[NMPC_N][NMPC_NU * NMPC_NU];
-static at_real s_QUX[NU_T * NMPC_NX];
-static at_real s_QUc[NU_T];
 static at_real s_H[NMPC_NV * NMPC_NV];
 static at_real s_g0[NMPC_NV];
 static at_real s_Gx[NMPC_NV * NMPC_NX];
@@ -41,7 +49,7 @@ static int s_factor = AQP_NONFINITE_INPUT;
  * (then it is the unique solution); otherwise the full QP is solved */
 static int s_fix[NMPC_NV];             /* 0 free, 1 at lower, 2 at upper bound */
 static int s_free[NMPC_NV], s_nfree, s_full_factored;
-static at_real s_HF[NMPC_NV * NMPC_NV], s_LF[NMPC_NROW1 * NMPC_NV];
+static at_real s_LF[NMPC_NROW1 * NMPC_NV];     /* the reduced H is gathered into s_work */
 static at_real s_gF[NMPC_NV], s_lbF[NMPC_NV], s_ubF[NMPC_NV], s_vF[NMPC_NV];
 static at_real s_lbAF[NMPC_NROW1], s_ubAF[NMPC_NROW1], s_xW[NMPC_NV];
 static at_real s_lam[2 * NMPC_NV + 2 * NMPC_NROW1], s_grad[NMPC_NV];
@@ -61,48 +69,12 @@ static int finite_n(const at_real *v, int n)
     return 1;
 }
 
-/* M = R G + [0 .. 0, rr] over the first w columns and the constant one (R col-major nr x NX),
- * then Q_U* += M' M for the dU columns < w */
-static void cost_rows(const at_real *R, const at_real *rr, const at_real *G, int w)
+/* one general row: K = D G + extra (D col-major nd x NX, row i; G given by its rows
+ * nmpc_gs_row, which hold every column D reads), written as the QP row of kept index ri:
+ * L (dU part, first w - NX columns), E (dx0 part); returns the constant D c */
+static at_real write_row(int ri, const at_real *D, int nd, int i, const at_real *GS, int w)
 {
-    int i, j, c, a, b;
-    for (i = 0; i < NMPC_NR; ++i) {
-        at_real *Mi = s_M + i * NCOL;
-        for (c = 0; c < w; ++c) Mi[c] = AT_LIT(0.0);
-        Mi[CC] = AT_LIT(0.0);
-        for (j = 0; j < NMPC_NX; ++j) {
-            const at_real rij = R[i + j * NMPC_NR];
-            const at_real *Gj = G + j * NCOL;
-            if (rij == AT_LIT(0.0)) continue;
-            for (c = 0; c < w; ++c) Mi[c] += rij * Gj[c];
-            Mi[CC] += rij * Gj[CC];
-        }
-        Mi[CC] += rr[i];
-    }
-    /* Q_U* += M' M, row a of Q at a time (it stays in cache) as a sum of the NR scaled rows
-     * of M (contiguous inner loops) */
-    for (a = NMPC_NX; a < w; ++a) {
-        const int ia = a - NMPC_NX;
-        at_real *qx = s_QUX + ia * NMPC_NX;
-        at_real *qu = s_H + ia * NMPC_NV;
-        at_real qc = AT_LIT(0.0);
-        for (i = 0; i < NMPC_NR; ++i) {
-            const at_real *Mi = s_M + i * NCOL;
-            const at_real ma = Mi[a];
-            if (ma == AT_LIT(0.0)) continue;
-            for (b = 0; b < NMPC_NX; ++b) qx[b] += ma * Mi[b];
-            for (b = 0; b <= ia; ++b) qu[b] += ma * Mi[NMPC_NX + b];
-            qc += ma * Mi[CC];
-        }
-        s_QUc[ia] += qc;
-    }
-}
-
-/* one general row: K = D G + extra (D col-major nd x NX, row i), written as the QP row of
- * kept index ri: L (dU part and slack part), E (dx0 part), constant lval; returns lval */
-static at_real write_row(int ri, const at_real *D, int nd, int i, const at_real *G, int w)
-{
-    int j, c;
+    int p, c;
     at_real lval = AT_LIT(0.0);
     at_real *Lr = ri >= 0 ? s_L + ri * NMPC_NV : 0;
     at_real *Er = ri >= 0 ? s_E + ri * NMPC_NX : 0;
@@ -110,9 +82,9 @@ static at_real write_row(int ri, const at_real *D, int nd, int i, const at_real 
         for (c = 0; c < NMPC_NV; ++c) Lr[c] = AT_LIT(0.0);
         for (c = 0; c < NMPC_NX; ++c) Er[c] = AT_LIT(0.0);
     }
-    for (j = 0; j < NMPC_NX; ++j) {
-        const at_real dij = D[i + j * nd];
-        const at_real *Gj = G + j * NCOL;
+    for (p = 0; p < NMPC_NGS; ++p) {
+        const at_real dij = D[i + nmpc_gs_row[p] * nd];
+        const at_real *Gj = GS + p * NCOL;
         if (dij == AT_LIT(0.0)) continue;
         if (Lr != 0) {
             for (c = 0; c < NMPC_NX; ++c) Er[c] += dij * Gj[c];
@@ -123,29 +95,161 @@ static at_real write_row(int ri, const at_real *D, int nd, int i, const at_real 
     return lval;
 }
 
+/* out = A' Z for Z (NX x NU, row-major), A col-major with the structure of nmpc_a_* */
+static void at_times(const at_real *A, const at_real *Z, at_real *out)
+{
+    int m, e, c;
+    for (m = 0; m < NMPC_NX; ++m) {
+        at_real acc[NMPC_NU];
+        for (c = 0; c < NMPC_NU; ++c) acc[c] = AT_LIT(0.0);
+        for (e = nmpc_a_colptr[m]; e < nmpc_a_colptr[m + 1]; ++e) {
+            const int r = nmpc_a_row[e];
+            const at_real a = A[r + m * NMPC_NX];
+            for (c = 0; c < NMPC_NU; ++c) acc[c] += a * Z[r * NMPC_NU + c];
+        }
+        for (c = 0; c < NMPC_NU; ++c) out[m * NMPC_NU + c] = acc[c];
+    }
+}
+
+/* the block (i, j) = 2 B_i' Z of H (row-major NV x NV) and, for i != j, its transpose (j, i) */
+static void put_block(int i, int j, const at_real *Bi, const at_real *Z)
+{
+    int a, e, c;
+    for (a = 0; a < NMPC_NU; ++a) {
+        at_real acc[NMPC_NU];
+        for (c = 0; c < NMPC_NU; ++c) acc[c] = AT_LIT(0.0);
+        for (e = nmpc_b_colptr[a]; e < nmpc_b_colptr[a + 1]; ++e) {
+            const int r = nmpc_b_row[e];
+            const at_real b = Bi[r + a * NMPC_NX];
+            for (c = 0; c < NMPC_NU; ++c) acc[c] += b * Z[r * NMPC_NU + c];
+        }
+        for (c = 0; c < NMPC_NU; ++c) {
+            const at_real v = AT_LIT(2.0) * acc[c];
+            s_H[(i * NMPC_NU + a) * NMPC_NV + j * NMPC_NU + c] = v;
+            if (i != j) s_H[(j * NMPC_NU + c) * NMPC_NV + i * NMPC_NU + a] = v;
+        }
+    }
+}
+
+/* W += R'R and w += R'(R c + r) for the cost rows (R col-major NR x NX) of node k */
+static void add_cost(int k, at_real *W, at_real *w)
+{
+    const at_real *R = s_R[k], *rr = s_r[k], *ck = s_c + k * NMPC_NX;
+    int i, a, b;
+    for (i = 0; i < NMPC_NR; ++i) {
+        at_real m = rr[i];
+        for (a = 0; a < NMPC_NX; ++a) m += R[i + a * NMPC_NR] * ck[a];
+        for (a = 0; a < NMPC_NX; ++a) {
+            const at_real ra = R[i + a * NMPC_NR];
+            if (ra == AT_LIT(0.0)) continue;
+            w[a] += ra * m;
+            for (b = 0; b < NMPC_NX; ++b) W[a * NMPC_NX + b] += ra * R[i + b * NMPC_NR];
+        }
+    }
+}
+
+/* the cost part of the condensed QP by the backward recursion of the module comment */
+static void condense_cost(void)
+{
+    static at_real W[NMPC_NX * NMPC_NX], T[NMPC_NX * NMPC_NX], w[NMPC_NX], wt[NMPC_NX];
+    static at_real Z[2][NMPC_NX * NMPC_NU];
+    int j, i, r, m, e, c;
+    memset(W, 0, sizeof W);
+    memset(w, 0, sizeof w);
+    add_cost(NMPC_N, W, w);
+    for (j = NMPC_N - 1; j >= 0; --j) {
+        const at_real *Bj = s_B[j];
+        int cur = 0;
+        /* Z = W_{j+1} B_j, g_j = 2 B_j' w_{j+1} + 2 Ru'ru */
+        for (r = 0; r < NMPC_NX; ++r)
+            for (c = 0; c < NMPC_NU; ++c) {
+                at_real acc = AT_LIT(0.0);
+                for (e = nmpc_b_colptr[c]; e < nmpc_b_colptr[c + 1]; ++e)
+                    acc += W[r * NMPC_NX + nmpc_b_row[e]] * Bj[nmpc_b_row[e] + c * NMPC_NX];
+                Z[0][r * NMPC_NU + c] = acc;
+            }
+        for (c = 0; c < NMPC_NU; ++c) {
+            at_real acc = AT_LIT(0.0);
+            for (e = nmpc_b_colptr[c]; e < nmpc_b_colptr[c + 1]; ++e)
+                acc += Bj[nmpc_b_row[e] + c * NMPC_NX] * w[nmpc_b_row[e]];
+            s_g0[j * NMPC_NU + c] += AT_LIT(2.0) * acc;
+        }
+        put_block(j, j, Bj, Z[0]);
+        for (i = 0; i < NMPC_NU; ++i)
+            for (c = 0; c < NMPC_NU; ++c)
+                s_H[(j * NMPC_NU + i) * NMPC_NV + j * NMPC_NU + c] += s_RtR[j][i * NMPC_NU + c];
+        /* back through A_j', ..., A_0': the blocks (i, j), i < j, then G_U,j */
+        for (i = j - 1; i >= -1; --i) {
+            at_times(s_A[i + 1], Z[cur], Z[1 - cur]);
+            cur = 1 - cur;
+            if (i >= 0) put_block(i, j, s_B[i], Z[cur]);
+        }
+        for (c = 0; c < NMPC_NU; ++c)
+            for (m = 0; m < NMPC_NX; ++m)
+                s_Gx[(j * NMPC_NU + c) * NMPC_NX + m] = AT_LIT(2.0) * Z[cur][m * NMPC_NU + c];
+        if (j == 0) break;
+        /* W_j = R_j'R_j + A_j' W_{j+1} A_j, w_j = R_j'(R_j c_j + r_j) + A_j' w_{j+1} */
+        {
+            const at_real *Aj = s_A[j];
+            for (r = 0; r < NMPC_NX; ++r)           /* T = W A_j */
+                for (m = 0; m < NMPC_NX; ++m) {
+                    at_real acc = AT_LIT(0.0);
+                    for (e = nmpc_a_colptr[m]; e < nmpc_a_colptr[m + 1]; ++e)
+                        acc += W[r * NMPC_NX + nmpc_a_row[e]] * Aj[nmpc_a_row[e] + m * NMPC_NX];
+                    T[r * NMPC_NX + m] = acc;
+                }
+            for (m = 0; m < NMPC_NX; ++m) {         /* W = A_j' T, w = A_j' w */
+                at_real acc = AT_LIT(0.0);
+                for (c = 0; c < NMPC_NX; ++c) W[m * NMPC_NX + c] = AT_LIT(0.0);
+                for (e = nmpc_a_colptr[m]; e < nmpc_a_colptr[m + 1]; ++e) {
+                    const int rr = nmpc_a_row[e];
+                    const at_real a = Aj[rr + m * NMPC_NX];
+                    for (c = 0; c < NMPC_NX; ++c) W[m * NMPC_NX + c] += a * T[rr * NMPC_NX + c];
+                    acc += a * w[rr];
+                }
+                wt[m] = acc;
+            }
+            memcpy(w, wt, sizeof w);
+            add_cost(j, W, w);
+        }
+    }
+}
+
+/* the reduced QP in the free inputs s_free: its Hessian into the head of s_work (where
+ * aqp_factor's Cholesky works in place: the workspace doubles as the matrix, no copy of H
+ * is kept), its rows into s_LF */
+static void gather_reduced(void)
+{
+    int i, j;
+    for (i = 0; i < s_nfree; ++i)
+        for (j = 0; j < s_nfree; ++j)
+            s_work[i * s_nfree + j] = s_H[s_free[i] * NMPC_NV + s_free[j]];
+    for (i = 0; i < NMPC_NROW; ++i)
+        for (j = 0; j < s_nfree; ++j) s_LF[i * s_nfree + j] = s_L[i * NMPC_NV + s_free[j]];
+}
+
 int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
 {
-    static at_real r[NMPC_NR1], Rx[NMPC_NR1 * NMPC_NX], ru[NMPC_NU], Ru[NMPC_NU * NMPC_NU];
+    static at_real ru[NMPC_NU], Ru[NMPC_NU * NMPC_NU];
     static at_real h[NMPC_NH1], Hx[NMPC_NH1 * NMPC_NX], Hu[NMPC_NH1 * NMPC_NU];
     static at_real re[NMPC_NR1], Rex[NMPC_NR1 * NMPC_NX], c[NMPC_NC1], Cx[NMPC_NC1 * NMPC_NX];
     static at_real cs[NMPC_NS1], CSx[NMPC_NS1 * NMPC_NX];
-    int k, i, j, col, cur = 0, ok = 1;
-    memset(s_G[0], 0, sizeof s_G[0]);
-    for (i = 0; i < NMPC_NX; ++i) s_G[0][i * NCOL + i] = AT_LIT(1.0);
-    memset(s_QUX, 0, sizeof s_QUX);
-    memset(s_QUc, 0, sizeof s_QUc);
-    memset(s_H, 0, sizeof s_H);
+    int k, i, j, p, e, col, cur = 0, ok = 1;
+    memset(s_GS[0], 0, sizeof s_GS[0]);
+    for (p = 0; p < NMPC_NGS; ++p) s_GS[0][p * NCOL + nmpc_gs_row[p]] = AT_LIT(1.0);
+    memset(s_c, 0, NMPC_NX * sizeof(at_real));
+    if (NMPC_NS > 0) memset(s_H, 0, sizeof s_H);
     memset(s_g0, 0, sizeof s_g0);
-    memset(s_Gx, 0, sizeof s_Gx);
     s_dmax = AT_LIT(0.0);
     s_viol = AT_LIT(0.0);
     for (k = 0; k < NMPC_N; ++k) {
         const int w = NMPC_NX + k * NMPC_NU;       /* active columns of G_k */
-        const at_real *Gk = s_G[cur];
-        at_real *Gn = s_G[1 - cur];
+        const at_real *Gk = s_GS[cur];
+        at_real *Gn = s_GS[1 - cur];
         const at_real *xk = Xbar + k * NMPC_NX, *uk = Ubar + k * NMPC_NU;
+        const at_real *Ak = s_A[k];
         if (nmpc_eval_stage(xk, uk, P + k * NMPC_NP, Xbar + (k + 1) * NMPC_NX, s_A[k], s_B[k],
-                            s_d[k], r, Rx, ru, Ru, h, Hx, Hu) != 0)
+                            s_d[k], s_r[k], s_R[k], ru, Ru, h, Hx, Hu) != 0)
             ok = 0;
         ok &= finite_n(s_A[k], NMPC_NX * NMPC_NX) & finite_n(s_B[k], NMPC_NX * NMPC_NU) &
               finite_n(s_d[k], NMPC_NX);
@@ -156,7 +260,13 @@ int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
             s_lbv[k * NMPC_NU + i] = lbu;
             s_ubv[k * NMPC_NU + i] = ubu;
         }
-        if (k >= 1) cost_rows(Rx, r, Gk, w);
+        /* free response c_{k+1} = A_k c_k + d_k */
+        for (i = 0; i < NMPC_NX; ++i) {
+            at_real acc = s_d[k][i];
+            for (e = nmpc_a_rowptr[i]; e < nmpc_a_rowptr[i + 1]; ++e)
+                acc += Ak[i + nmpc_a_col[e] * NMPC_NX] * s_c[k * NMPC_NX + nmpc_a_col[e]];
+            s_c[(k + 1) * NMPC_NX + i] = acc;
+        }
         /* 2 Ru'Ru and 2 Ru'ru into the dU block of stage k (Ru col-major NU x NU) */
         for (i = 0; i < NMPC_NU; ++i) {
             at_real acc2 = AT_LIT(0.0);
@@ -181,20 +291,21 @@ int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
             }
             s_viol = amax(s_viol, amax(nmpc_row_lo[full] - lval, lval - nmpc_row_up[full]));
         }
-        /* G_{k+1} = A_k G_k + [0, E_k(B_k), d_k] */
-        for (i = 0; i < NMPC_NX; ++i) {
-            at_real *Gi = Gn + i * NCOL;
+        /* rows nmpc_gs_row of G_{k+1} = A_k G_k + [0, E_k(B_k), d_k] (closed under A) */
+        for (p = 0; p < NMPC_NGS; ++p) {
+            const int ig = nmpc_gs_row[p];
+            at_real *Gi = Gn + p * NCOL;
             for (col = 0; col < w; ++col) Gi[col] = AT_LIT(0.0);
             Gi[CC] = AT_LIT(0.0);
-            for (j = 0; j < NMPC_NX; ++j) {
-                const at_real aij = s_A[k][i + j * NMPC_NX];
-                const at_real *Gj = Gk + j * NCOL;
+            for (e = nmpc_a_rowptr[ig]; e < nmpc_a_rowptr[ig + 1]; ++e) {
+                const at_real aij = Ak[ig + nmpc_a_col[e] * NMPC_NX];
+                const at_real *Gj = Gk + nmpc_gs_pos[nmpc_a_col[e]] * NCOL;
                 if (aij == AT_LIT(0.0)) continue;
                 for (col = 0; col < w; ++col) Gi[col] += aij * Gj[col];
                 Gi[CC] += aij * Gj[CC];
             }
-            for (j = 0; j < NMPC_NU; ++j) Gi[w + j] = s_B[k][i + j * NMPC_NX];
-            Gi[CC] += s_d[k][i];
+            for (j = 0; j < NMPC_NU; ++j) Gi[w + j] = s_B[k][ig + j * NMPC_NX];
+            Gi[CC] += s_d[k][ig];
         }
         cur = 1 - cur;
         /* node k + 1: constraints and (at N) the terminal cost */
@@ -221,25 +332,14 @@ int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
             }
         }
         if (k + 1 == NMPC_N) {
-            cost_rows(Rex, re, Gn, w + NMPC_NU);
-            ok &= finite_n(Gn, NMPC_NX * NCOL);   /* G_N: the recursion of finite A, B, d */
+            memcpy(s_R[NMPC_N], Rex, sizeof s_R[NMPC_N]);
+            memcpy(s_r[NMPC_N], re, sizeof s_r[NMPC_N]);
+            ok &= finite_n(Rex, NMPC_NR * NMPC_NX) & finite_n(re, NMPC_NR);
         }
     }
-    /* H_U = 2 Q_UU + 2 blkdiag(Ru'Ru), g_U = 2 Q_Uc + 2 Ru'ru, G_U = 2 Q_UX (Q_UU is in the
-     * lower triangle of s_H) */
-    for (i = 0; i < NU_T; ++i) {
-        for (j = 0; j <= i; ++j) {
-            const at_real q2 = AT_LIT(2.0) * s_H[i * NMPC_NV + j];
-            s_H[i * NMPC_NV + j] = q2;
-            if (j != i) s_H[j * NMPC_NV + i] = q2;
-        }
-        s_g0[i] += AT_LIT(2.0) * s_QUc[i];
-        for (j = 0; j < NMPC_NX; ++j) s_Gx[i * NMPC_NX + j] = AT_LIT(2.0) * s_QUX[i * NMPC_NX + j];
-    }
-    for (k = 0; k < NMPC_N; ++k)
-        for (i = 0; i < NMPC_NU; ++i)
-            for (j = 0; j < NMPC_NU; ++j)
-                s_H[(k * NMPC_NU + i) * NMPC_NV + k * NMPC_NU + j] += s_RtR[k][i * NMPC_NU + j];
+    ok &= finite_n(s_c, (NMPC_N + 1) * NMPC_NX);   /* the recursion of finite A, d */
+    /* H_U, g_U, G_U by the backward recursion (module comment) */
+    if (ok) condense_cost();
     for (i = NU_T; i < NMPC_NV; ++i) {
         s_H[i * NMPC_NV + i] = AT_LIT(2.0) * NMPC_EPS;
         s_g0[i] = NMPC_RHO;
@@ -247,7 +347,7 @@ int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
         s_ubv[i] = BIG;
     }
     ok &= finite_n(s_H, NMPC_NV * NMPC_NV) & finite_n(s_g0, NMPC_NV) &
-          finite_n(s_L, NMPC_NROW * NMPC_NV);
+          finite_n(s_Gx, NU_T * NMPC_NX) & finite_n(s_L, NMPC_NROW * NMPC_NV);
     /* the QP's Hessian and the working-set guess are known now: factor in the preparation */
     s_nfree = 0;
     for (i = 0; i < NMPC_NV; ++i) {
@@ -267,17 +367,13 @@ int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
         s_factor = aqp_factor(s_H, NMPC_NV, s_work);
         s_full_factored = 1;
     } else {
-        for (i = 0; i < s_nfree; ++i)
-            for (j = 0; j < s_nfree; ++j)
-                s_HF[i * s_nfree + j] = s_H[s_free[i] * NMPC_NV + s_free[j]];
-        for (i = 0; i < NMPC_NROW; ++i)
-            for (j = 0; j < s_nfree; ++j) s_LF[i * s_nfree + j] = s_L[i * NMPC_NV + s_free[j]];
-        s_factor = aqp_factor(s_HF, s_nfree, s_work);
+        gather_reduced();
+        s_factor = aqp_factor(s_work, s_nfree, s_work);
     }
     return ok ? 0 : NMPC_NONFINITE;
 }
 
-/* reduced QPs of the working-set guess s_fix (module comment in nmpc_feedback); s_HF / s_LF
+/* reduced QPs of the working-set guess s_fix (module comment in nmpc_feedback); s_work (head) / s_LF
  * hold the reduced matrices, factored already when prefactored; returns the aqp status (0:
  * the full QP's solution is in s_v) and adds the iterations to *iters */
 static int reduced_rounds(const aqp_settings *set, int prefactored, int *iters)
@@ -290,7 +386,7 @@ static int reduced_rounds(const aqp_settings *set, int prefactored, int *iters)
         aqp_info fi;
         int a, released = 0;
         at_real gmax = AT_LIT(0.0), tol;
-        if ((round > 0 || !prefactored) && aqp_factor(s_HF, s_nfree, s_work) != AQP_OK)
+        if ((round > 0 || !prefactored) && aqp_factor(s_work, s_nfree, s_work) != AQP_OK)
             break;
         for (i = 0; i < NMPC_NV; ++i)
             s_xW[i] = s_fix[i] == 1 ? s_lbv[i] : (s_fix[i] == 2 ? s_ubv[i] : AT_LIT(0.0));
@@ -313,7 +409,7 @@ static int reduced_rounds(const aqp_settings *set, int prefactored, int *iters)
         PF.n = s_nfree;
         PF.meq = 0;
         PF.m = NMPC_NROW;
-        PF.H = s_HF;
+        PF.H = 0;                      /* factored in s_work: aqp_solve needs no H */
         PF.g = s_gF;
         PF.Aeq = 0;
         PF.beq = 0;
@@ -364,12 +460,7 @@ static int reduced_rounds(const aqp_settings *set, int prefactored, int *iters)
         s_nfree = 0;
         for (i = 0; i < NMPC_NV; ++i)
             if (s_fix[i] == 0) s_free[s_nfree++] = i;
-        for (i = 0; i < s_nfree; ++i)
-            for (j = 0; j < s_nfree; ++j)
-                s_HF[i * s_nfree + j] = s_H[s_free[i] * NMPC_NV + s_free[j]];
-        for (i = 0; i < NMPC_NROW; ++i)
-            for (j = 0; j < s_nfree; ++j)
-                s_LF[i * s_nfree + j] = s_L[i * NMPC_NV + s_free[j]];
+        gather_reduced();
     }
     return status;
 }
@@ -439,12 +530,7 @@ int nmpc_feedback(const at_real dx0[NMPC_NX], at_real *dX, at_real *dU, at_real 
     if (s_factor == AQP_OK) {
         int pre = 1, tried = 0;
         if (s_full_factored && guess_from_unconstrained() > 0 && s_nfree > 0) {
-            for (i = 0; i < s_nfree; ++i)
-                for (j = 0; j < s_nfree; ++j)
-                    s_HF[i * s_nfree + j] = s_H[s_free[i] * NMPC_NV + s_free[j]];
-            for (i = 0; i < NMPC_NROW; ++i)
-                for (j = 0; j < s_nfree; ++j)
-                    s_LF[i * s_nfree + j] = s_L[i * NMPC_NV + s_free[j]];
+            gather_reduced();
             s_full_factored = 0;
             pre = 0;
         }
