@@ -249,6 +249,7 @@ class Condenser:
         order += [N * nh + k * (nc_ + ns) + j for k in range(N) for j in range(nc_)]
         order += [N * nh + k * (nc_ + ns) + nc_ + j for k in range(N) for j in range(ns)]
         self._rows = np.asarray(order, dtype=np.intp)[keep]
+        self._rows_identity = bool(np.array_equal(self._rows, np.arange(len(order))))
         m = self._rows.size
         # augmented recursion buffer: Gh[k] = [G_k; S_k; e_c]
         self._Gh0 = np.zeros((N + 1, na, ncol))
@@ -329,14 +330,20 @@ class Condenser:
         MU = M[:, nx:nx + NU]
         QU = MU.T @ M  # (NU, ncol): [G_U/2 | H_U/2 - RtR | . | g_U/2 - Rtr]
         QU *= 2.0
-        H = np.zeros((n_v, n_v))
-        H[:NU, :NU] = QU[:, nx:nx + NU]
+        if ns:
+            H = np.zeros((n_v, n_v))
+            H[:NU, :NU] = QU[:, nx:nx + NU]
+        else:
+            H = QU[:, nx:nx + NU].copy()
         Hf = H.reshape(-1)
         Hf[self._bd] += flat[sl[5]]
         g0 = np.empty(n_v)
         np.add(QU[:, -1], flat[sl[6]], out=g0[:NU])
-        Gx = np.zeros((n_v, nx))
-        Gx[:NU] = QU[:, :nx]
+        if ns:
+            Gx = np.zeros((n_v, nx))
+            Gx[:NU] = QU[:, :nx]
+        else:
+            Gx = QU[:, :nx]
         if ns:
             H[NU:, NU:] = self._Hs
             g0[NU:] = self._gs
@@ -349,13 +356,15 @@ class Condenser:
                                    Gh[1:]).reshape(-1, ncol))
         if parts:
             Lall = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=0)
-            Lfull = Lall[self._rows]
+            Lfull = Lall if self._rows_identity else Lall[self._rows]
         else:
             Lfull = np.zeros((0, ncol))
-        Lv = np.empty((self._m, n_v))
-        Lv[:, :NU] = Lfull[:, nx:nx + NU]
         if ns:
+            Lv = np.empty((self._m, n_v))
+            Lv[:, :NU] = Lfull[:, nx:nx + NU]
             Lv[:, NU:] = self._slack_rows_kept
+        else:
+            Lv = Lfull[:, nx:nx + NU]
         lval = Lfull[:, -1]
         # hard violation at the linearisation point (each row's constant = its value at z)
         hv = lval[:self._n_hc_kept]
@@ -372,5 +381,5 @@ class Condenser:
         else:
             lbv, ubv = lb_u, ub_u
         return RTIData(H=H, g0=g0, Gx=Gx, L=Lv, lb0=self.lo - lval, ub0=self.up - lval,
-                       E=np.ascontiguousarray(Lfull[:, :nx]), lbv=lbv, ubv=ubv, G=G,
+                       E=Lfull[:, :nx], lbv=lbv, ubv=ubv, G=G,
                        d_max=d_max, viol=viol)
