@@ -325,7 +325,7 @@ class Condenser:
         Gh[:, nx:] = self._Gh0[:, nx:]
         G = Gh[:, :nx]
         for k in range(N):  # G_{k+1} = A_k G_k + [0, E_k(B_k), d_k]
-            np.matmul(At[k], Gh[k], out=G[k + 1])
+            np.dot(At[k], Gh[k], out=G[k + 1])  # G[k + 1] is C-contiguous
         M = np.matmul(flat[sl[1]].reshape(N, nr, na), Gh[1:]).reshape(N * nr, ncol)
         MU = M[:, nx:nx + NU]
         QU = MU.T @ M  # (NU, ncol): [G_U/2 | H_U/2 - RtR | . | g_U/2 - Rtr]
