@@ -21,6 +21,7 @@ import sys
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
@@ -497,3 +498,22 @@ def test_every_leaf_error_names_a_key_the_user_wrote():
                 out = _load(kind, mutated, str(path))   # asserts the naming contract
                 refused += isinstance(out, SpecError)
     assert refused > 50   # the sweep is not vacuous
+
+
+def test_rate_limit_that_cannot_reach_the_target_is_refused_before_solving():
+    """180 deg at |omega| <= w needs t_f >= pi / w: refused when max_final_time_s is shorter,
+    accepted just above (a necessary condition, so never a false refusal)."""
+    from attopt.errors import InfeasibleError
+    doc = yaml.safe_load(B1A.read_text())
+    w = np.pi / 10
+    doc["constraints"] = {"max_rate_norm_rad_s": w}
+    doc["objective"]["max_final_time_s"] = 9.99
+    with pytest.raises(InfeasibleError) as ei:
+        problem_from_dict(doc, "f.yaml")
+    assert ei.value.field == "constraints.max_rate_norm_rad_s"
+    doc["objective"]["max_final_time_s"] = 10.01
+    problem_from_dict(doc, "f.yaml")
+    doc["objective"].pop("max_final_time_s")
+    doc["constraints"] = {"max_rate_rad_s": 1e-12}          # pi / (sqrt(3) 1e-12) > 1e9 s
+    with pytest.raises(InfeasibleError):
+        problem_from_dict(doc, "f.yaml")

@@ -354,6 +354,29 @@ class SlewProblem:
                 if np.linalg.norm(bc.omega_B) > self.rate_limit.max_norm_rad_s:
                     raise InfeasibleError(f"the {end} body rate norm exceeds the rate norm limit",
                                           field=f"{end}.rate")
+        self._check_rate_limit_reach()
+
+    def _check_rate_limit_reach(self):
+        """A rate limit too low to turn through the slew angle within the longest final time
+        is infeasible (a necessary condition: the angle is at most ``|omega|_max t_f``)."""
+        rl = self.rate_limit
+        if rl is None:
+            return
+        bounds = []
+        if rl.max_rad_s is not None:
+            bounds.append((float(np.linalg.norm(rl.max_rad_s)), "constraints.max_rate"))
+        if rl.max_norm_rad_s is not None:
+            bounds.append((float(rl.max_norm_rad_s), "constraints.max_rate_norm"))
+        w_max, field_name = min(bounds)
+        c = abs(float(np.dot(self.initial.attitude.q_BN, self.final.attitude.q_BN)))
+        angle = 2.0 * float(np.arccos(min(1.0, c)))
+        o = self.objective
+        t_max = (o.final_time_s if o.final_time_s is not None
+                 else o.max_final_time_s if o.max_final_time_s is not None else MAX_FINAL_TIME_S)
+        if angle > w_max * t_max * (1 + 1e-9):
+            raise InfeasibleError(
+                f"the rate limit ({w_max:.3g} rad/s at most) cannot turn the {np.degrees(angle):.4g}"
+                f" deg slew within {t_max:.3g} s", field=field_name)
 
     @classmethod
     def from_yaml(cls, path) -> "SlewProblem":
