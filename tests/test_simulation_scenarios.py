@@ -18,6 +18,7 @@ import pytest
 import yaml
 
 from attopt.cli import main
+from attopt.dynamics.quaternion import quat_conj, quat_mul
 from attopt.errors import SpecError
 from attopt.estimation.analytic import farrenkopf_steady_state
 from attopt.scenario.loader import any_scenario_from_dict, load_any_scenario, \
@@ -212,6 +213,37 @@ def test_mekf_pointing_stays_inside_the_bound_from_the_sensor_noise():
     ee = r.err_est_rad[r.t_s >= 40]
     s3 = 3 * np.linalg.norm(r.sigma_att_rad[r.t_s >= 40], axis=1)
     assert np.mean(ee <= s3) > 0.9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("gyro_hz", [10.0, 2.0])
+def test_closed_loop_mekf_is_consistent_over_a_monte_carlo(gyro_hz):
+    # slew + hold with gyro + star tracker + MEKF, 5 seeds; the normalised estimation errors
+    # (per body axis, e_i / sigma_i, errors and sigmas at the loop epochs, recorded at 10 Hz)
+    # pooled over seeds and time after 10 s: (a) their mean squared sum (NEES with the
+    # diagonal of P) inside the two-sided 99 % chi-square band of 3 x 5 degrees of freedom
+    # (one independent sample per seed: conservative, the time average only narrows it),
+    # (b) the RMS per axis within 20 % of 1. With the gyro slower than the loop (2 Hz in a
+    # 10 Hz loop) this needs the estimate extrapolated to the loop epoch: handing out the state
+    # of the last gyro sample gave a NEES of 4e4 (error ~60 x sigma) over the same runs.
+    from scipy.stats import chi2
+
+    from attopt.sensors.base import rotvec_from_quat
+    d = _load("sim_rw_slew_wheel_failure.yaml")
+    d = variant(d, faults=None, hardware=None, duration_s=100, output__settle_s=10,
+                sensors__gyro__rate_hz=gyro_hz)
+    n = 5
+    Z = []
+    for seed in range(n):
+        r = simulate(any_scenario_from_dict(variant(d, seed=seed), "mc.yaml"))
+        ok = r.t_s >= 10
+        dth = rotvec_from_quat(quat_mul(quat_conj(r.q_est_BN[ok]), r.block("q_BN")[ok]))
+        Z.append(dth / r.sigma_att_rad[ok])
+        np.testing.assert_allclose(np.linalg.norm(dth, axis=1), r.err_est_rad[ok], atol=1e-12)
+    Z = np.vstack(Z)
+    nees = np.mean(np.sum(Z ** 2, axis=1))
+    assert chi2.ppf(0.005, 3 * n) / n < nees < chi2.ppf(0.995, 3 * n) / n
+    np.testing.assert_allclose(np.sqrt(np.mean(Z ** 2, axis=0)), 1.0, atol=0.2)
 
 
 @pytest.mark.slow

@@ -10,6 +10,16 @@ and samples inside an outage window are missing measurements. The gyro is an int
 is the gyro sample minus the estimated bias. The magnetometer's last valid sample is the field
 measurement handed to magnetic controllers.
 
+Epochs: the filter's epoch is its last gyro sample. When the gyro is slower than the loop, the
+estimate handed out at a loop tick between two gyro samples is the filter's state extrapolated
+to the tick with the last bias-corrected rate and the slope ``a`` of the last two gyro samples
+(each the mean rate over its interval), ``q(t) = q_k (x) exp((omega_k - b_k) tau + a c)``,
+``tau = t - t_k``, ``c = tau^2/2 + tau dt/2``, and its attitude covariance likewise
+(``P_aa - tau (P_ab + P_ba) + tau^2 P_bb`` plus the gyro's angle random walk over ``tau`` and
+the slope's noise ``2 sigma_v^2 c^2 / dt^3``), so the estimate and its sigma refer to the control epoch
+(handing out the state of the last gyro sample made the error, during a slew, ~90 times the
+filter's sigma with a 2 Hz gyro in a 10 Hz loop; ``tests/test_simulation_scenarios.py``).
+
 Faults: ``outages`` (sensor name -> list of ``(start_s, end_s)``) and ``bias_jumps`` (list of
 ``(t_s, delta_B rad/s)``, added to the gyro output from ``t_s`` on, i.e. a step in the true bias).
 """
@@ -18,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from attopt.dynamics.quaternion import quat_conj, quat_mul, quat_rotate_to_body
-from attopt.sensors.base import rotvec_from_quat
+from attopt.sensors.base import rotvec_from_quat, small_rotation_quat
 from attopt.simulation.controllers import Estimate
 
 __all__ = ["TruthNavigation", "MEKFNavigation"]
@@ -74,6 +84,10 @@ class MEKFNavigation:
         self._B = None
         self._tick = 0
         self._q_prev = None
+        self._t_gyro = 0.0
+        self._a = np.zeros(3)
+        self._w_ok = False
+        self._sigma = None
         self.stats = {n: {"samples": 0, "valid": 0, "in_outage": 0} for n in self.sensors}
 
     def _in_outage(self, name, t):
@@ -92,7 +106,9 @@ class MEKFNavigation:
         q, w = x[xl["q_BN"]], x[xl["omega_B"]]
         k = self._tick
         self._tick += 1
+        self._sigma = None
         if k % self.gyro_every == 0:
+            self._t_gyro = t_s
             # an integrating gyro: the sample at t_k is the mean body rate over
             # (t_k-1, t_k] (the attitude increment over the interval / dt), which is what the
             # MEKF's propagation assumes; the instantaneous rate at t_k would put the
@@ -110,7 +126,10 @@ class MEKFNavigation:
             if k > 0:
                 self.mekf.propagate(wm if bool(m.valid) else None, self.dt_gyro)
             if bool(m.valid):
-                self._w = wm
+                # slope of the measured rate between the last two samples (for the estimate
+                # between gyro samples; noise 2 sigma_v^2 / dt^3 per axis)
+                self._a = (wm - self._w) / self.dt_gyro if self._w_ok else np.zeros(3)
+                self._w, self._w_ok = wm, True
             for name, s in self.sensors.items():
                 if k % self.every[name]:
                     continue
@@ -136,10 +155,25 @@ class MEKFNavigation:
         h = _actuator_states(self.plant, x)
         qe = self.mekf.q_BN
         we = self._w - self.mekf.bias_B
+        tau = t_s - self._t_gyro
+        if tau > 0:                     # between gyro samples: extrapolate to the loop epoch
+            dt = self.dt_gyro
+            c = tau * tau / 2 + tau * dt / 2      # the rate's slope acts over (t_k - dt/2, t]
+            qe = quat_mul(qe, small_rotation_quat(we * tau + self._a * c))
+            we = we + self._a * (tau + dt / 2)
+            P = self.mekf.P
+            sv2 = self.mekf.config.sigma_arw_rad_sqrt_s ** 2
+            su2 = self.mekf.config.sigma_rrw_rad_s_sqrt_s ** 2
+            Pa = (P[:3, :3] - tau * (P[:3, 3:] + P[3:, :3]) + tau ** 2 * P[3:, 3:]
+                  + (sv2 * tau + su2 * tau ** 3 / 3 + 2 * sv2 / dt ** 3 * c * c) * np.eye(3))
+            self._sigma = np.sqrt(np.diag(Pa))
         xe = x.copy()
         xe[xl["q_BN"]] = qe
         xe[xl["omega_B"]] = we
         return Estimate(t_s, qe, we, h, self._B, xe)
 
     def sigma_att_rad(self):
+        """1-sigma attitude uncertainty per body axis (rad) at the epoch of the last estimate."""
+        if self._sigma is not None:
+            return self._sigma
         return np.asarray(self.mekf.sigma_att_rad)
