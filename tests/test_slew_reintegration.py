@@ -80,3 +80,32 @@ def test_refusals():
         simulate_zoh(plant.ode, x0, [0, 1.0], np.full((1, 3), np.inf))
     X, t_fine, X_fine = simulate_zoh(plant.ode, x0, [0.0], np.zeros((0, 3)))
     assert X.shape == (1, 7) and len(t_fine) == 1
+
+
+def test_verification_tolerance_is_relative_to_each_limit():
+    # rate_limited.yaml: |omega_i| <= 1 deg/s. Spinning about the principal x axis at the limit
+    # + 5e-6 rad/s (zero torque: the rate is constant, closed form): 5e-6 rad/s is below the
+    # former absolute 1e-5 but 2.9e-4 of the limit, so the check must fail; 2e-8 rad/s over
+    # (1.1e-6 of the limit) passes
+    from attopt.mpc.slew.verify import verify_trajectory
+    from attopt.problem.loader import load_problem
+    from pathlib import Path
+    p = load_problem(Path(__file__).resolve().parents[1] / "problems" / "rate_limited.yaml")
+    plant = p.plant()
+    wmax = float(np.min(p.rate_limit.max_rad_s))
+    t = np.linspace(0.0, 10.0, 11)
+    U = np.zeros((10, plant.n_u))
+    for over, ok in ((5e-6, False), (2e-8, True)):
+        x0 = np.zeros(plant.n_x)
+        x0[plant.x_layout["q_BN"]] = [0, 0, 0, 1]
+        x0[plant.x_layout["omega_B"]] = [wmax + over, 0, 0]
+        X, _, _ = simulate_zoh(plant.ode, x0, t, U, samples_per_interval=1)
+        q_f = X[-1, plant.x_layout["q_BN"]]
+        v = verify_trajectory(p, plant, t, X, U, q_f=q_f, tolerance=1e-5)
+        assert v.violations["rate_limit"] == pytest.approx(over, rel=1e-6)
+        assert v.relative_violations["rate_limit"] == pytest.approx(over / wmax, rel=1e-6)
+        assert v.limits["rate_limit"] == pytest.approx(wmax)
+        assert v.tolerances["rate_limit"] == pytest.approx(1e-5 * wmax)
+        assert (v.max_relative_violation <= v.tolerance) is ok
+        assert v.final_rate_error_relative == pytest.approx(1.0)  # ends spinning, wants rest
+        assert not v.passed

@@ -517,9 +517,13 @@ def build_nlp(problem, plant, N: int, *, T_scale: float, w_scale: float,
     ubT = [(obj.max_final_time_s / sT) if obj.max_final_time_s else 1e3] if free_time else []
     xl_s, xu_s = xl / sx, xu / sx
     if wmax is not None:
+        # a tightening margin narrows the node bounds too: with one RK4 step per interval the
+        # nodes are the only points where the rate is constrained, and the rate overshoots
+        # between them on a rate-limited arc (piecewise-constant torque)
         iw = plant.x_layout["omega_B"]
-        xl_s[iw] = -wmax / sx[iw]
-        xu_s[iw] = wmax / sx[iw]
+        wm = np.maximum(wmax - margins.get("rate_limit", 0.0), 0.0)
+        xl_s[iw] = -wm / sx[iw]
+        xu_s[iw] = wm / sx[iw]
     lbx = np.concatenate([lbT, np.tile(xl_s, N + 1), np.tile(ul / su, N),
                           np.tile(xl_s, N * d) if d else np.zeros(0)])
     ubx = np.concatenate([ubT, np.tile(xu_s, N + 1), np.tile(uu / su, N),

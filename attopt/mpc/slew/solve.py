@@ -279,10 +279,11 @@ def solve(problem, *, allow_failure: bool = False) -> Solution:
         for attempt in range(3):
             ver = ctx.verify(t_nodes, X, U)
             viol = {k: ver.violations.get(k, 0.0) for k in between}
-            if max(viol.values()) <= opts.verify_tolerance:
+            rel = ver.relative_violations  # the tolerance is relative to each bound
+            if max(rel.get(k, 0.0) for k in between) <= opts.verify_tolerance:
                 break
             for k, v in viol.items():
-                if v > opts.verify_tolerance:
+                if rel.get(k, 0.0) > opts.verify_tolerance:
                     margins[k] = margins.get(k, 0.0) + 1.5 * v + _MARGIN_FLOOR.get(k[:4], 1e-6)
             ok, status, T, X, U, f, nlp = ctx.run_warm(
                 Nf, ctx.frac, T, X, U, f"N={Nf}, constraints tightened "
@@ -480,7 +481,8 @@ def _rise_explained(ctx, T, X, U, frac):
         return False
     t_nodes = T * np.concatenate([[0.0], np.cumsum(frac)])
     ver = ctx.verify(t_nodes, X, U, samples=4)
-    return any(ver.violations.get(k, 0.0) > ctx.problem.solver.verify_tolerance for k in names)
+    rel = ver.relative_violations
+    return any(rel.get(k, 0.0) > ctx.problem.solver.verify_tolerance for k in names)
 
 
 def _optimality(status) -> dict:
@@ -646,9 +648,10 @@ def _discretisation(ctx, f, t_nodes) -> dict:
 
 def _candidate_error(ctx, T, X, U):
     """How far an unconverged candidate is from a solution: its largest verification figure
-    (scaled defect, end attitude error in rad, worst constraint violation)."""
+    (scaled defect, end attitude error in rad, worst constraint violation relative to its
+    bound)."""
     v = ctx.verify(np.linspace(0, T, len(U) + 1), X, U, samples=4)
-    return max(v.integration_defect, v.final_attitude_error_rad, v.max_constraint_violation)
+    return max(v.integration_defect, v.final_attitude_error_rad, v.max_relative_violation)
 
 
 def _finish(ctx, ok, status, T, X, U, f, table, t_start, allow_failure, t_nodes=None,
@@ -685,8 +688,11 @@ def _finish(ctx, ok, status, T, X, U, f, table, t_start, allow_failure, t_nodes=
     if not ver.passed:
         msg = (f"slew '{problem.name}' failed verification: integration defect "
                f"{ver.integration_defect:.3g}, final attitude error "
-               f"{ver.final_attitude_error_rad:.3g} rad, max constraint violation "
-               f"{ver.max_constraint_violation:.3g} ({ver.violations})")
+               f"{ver.final_attitude_error_rad:.3g} rad, end rate error "
+               f"{ver.final_rate_error_relative:.3g} of the peak rate, largest constraint "
+               f"violation {ver.max_relative_violation:.3g} of its bound "
+               f"({ {k: float(f'{v:.3g}') for k, v in ver.violations.items() if v} } in each "
+               f"constraint's unit; tolerance {ver.tolerance:g} relative)")
         if allow_failure:
             warnings.warn(msg, RuntimeWarning)
             return sol
