@@ -57,6 +57,8 @@ _EXPORTS = {
     "solve": "attopt.mpc.slew.solve:solve",
     "run_scenario": "attopt.scenario.run:run_scenario",
     "simulate": "attopt.simulation.run:simulate",
+    "load_campaign": "attopt.campaign.spec:load_campaign",
+    "run_campaign": "attopt.campaign.engine:execute",
     # result and specification types
     "SlewProblem": "attopt.problem.spec:SlewProblem",
     "Attitude": "attopt.problem.spec:Attitude",
@@ -78,6 +80,8 @@ _EXPORTS = {
     "EstimationRun": "attopt.scenario.run:EstimationRun",
     "SimulationScenario": "attopt.simulation.build:SimulationScenario",
     "SimulationRun": "attopt.simulation.loop:SimulationRun",
+    "Campaign": "attopt.campaign.spec:Campaign",
+    "CampaignResult": "attopt.campaign.results:CampaignResult",
     # errors
     "AttoptError": "attopt.errors:AttoptError",
     "SpecError": "attopt.errors:SpecError",

@@ -300,12 +300,16 @@ def test_too_wide_inertia_dispersion_fails_the_draw():
         draw_inertia(np.diag([1.0, 1.0, 1.0]), model, np.random.default_rng(0))
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "problems").glob("campaign_*.yaml")),
-                         ids=lambda p: p.stem)
+CAMPAIGN_FILES = [p for p in sorted((ROOT / "problems").glob("*.yaml"))
+                  if "nominal" in read_yaml(p)]     # campaign_single_axis_nominal is a problem
+
+
+def test_every_campaign_file_is_found():
+    assert len(CAMPAIGN_FILES) >= 3
+
+
+@pytest.mark.parametrize("path", CAMPAIGN_FILES, ids=lambda p: p.stem)
 def test_shipped_campaign_files_load_and_draw(path):
-    doc = read_yaml(path)
-    if "nominal" not in doc:           # a nominal file of the campaigns, not a campaign
-        return
     from attopt.campaign import load_campaign
     c = load_campaign(path)
     d = c.draw(3)

@@ -52,8 +52,9 @@ COMMANDS = _commands()
 
 def test_readme_shows_every_command():
     shown = {argv[0] for _, argv in COMMANDS}
-    sub = next(a for a in build_parser()._actions if a.dest == "command")
-    assert set(sub.choices) <= shown, set(sub.choices) - shown
+    from attopt.cli import COMMAND_MODULES
+    commands = {m.rsplit(".", 1)[1] for m in COMMAND_MODULES}
+    assert commands <= shown, commands - shown
 
 
 @pytest.mark.parametrize("doc,argv", COMMANDS, ids=lambda v: " ".join(v) if isinstance(v, list)
