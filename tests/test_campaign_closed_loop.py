@@ -72,6 +72,13 @@ def test_simulate_recreates_a_campaign_run(result, campaign_file, tmp_path):
     assert injected[0]["time_s"] == row["draw.faults.onset_s[1]"]
     assert s["pointing_error"]["after_settle"]["max_deg"] == row.pointing_err_max_deg
     assert s["rate"]["max_deg_s"] == row.rate_max_deg_s
+    # effort per input block normalised to its limits (s), never a sum over mixed units
+    effort = [c for c in row.index if c.startswith("effort_")]
+    assert effort == [f"effort_{name}_s" for name in s["actuator_effort"]]
+    for name, a in s["actuator_effort"].items():
+        ref = sum(v / m ** 2 for v, m in zip(a["integral_sq"], a["limit"]))
+        assert row[f"effort_{name}_s"] == pytest.approx(ref, rel=1e-12)
+        assert 0 < ref < 4 * 60.0                       # at most every wheel saturated 60 s
     # a nominal that is not the campaign's is refused
     code = main(["simulate", str(ROOT / "problems" / "sim_detumble_bdot.yaml"), "--campaign",
                  str(campaign_file), "--run", "1", "--out", str(tmp_path / "x")])

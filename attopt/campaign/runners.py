@@ -28,8 +28,9 @@ Kinds and their figures (units in the names):
     ``pointing_err_{rms,max}_deg`` (after ``settle_s``), ``pointing_err_final_deg``,
     ``settle_time_s`` (to the scenario's pointing requirement; NaN if it never settles),
     ``rate_{final,max}_deg_s``, ``est_err_{rms,max}_deg``, ``wheel_momentum_max_Nms``,
-    ``effort_integral_sq`` (sum over inputs of the integral of u^2), ``fallbacks`` (all
-    controllers), ``fault_events`` (entries of the run's fault log); histories
+    ``effort_<input>_s`` per input block (the integral of sum_i (u_i / u_max_i)^2 dt, s: the
+    time at full authority on one axis; blocks of different units are not summed),
+    ``fallbacks`` (all controllers), ``fault_events`` (entries of the run's fault log); histories
     ``pointing_err_deg`` and ``est_err_deg``.
 """
 from __future__ import annotations
@@ -245,8 +246,12 @@ def _simulate(campaign, draw, source):
                "est_err_max_deg": _get(est, "after_settle", "max_deg")}
     if "wheel_momentum" in s:
         figures["wheel_momentum_max_Nms"] = float(max(s["wheel_momentum"]["max_abs_Nms"]))
-    effort = sum(sum(a["integral_sq"]) for a in s["actuator_effort"].values())
-    figures["effort_integral_sq"] = float(effort)
+    # control effort per input block, normalised to its limits so that the unit is one (s:
+    # the time at full authority on one axis); blocks of different units are never summed
+    for name, a in s["actuator_effort"].items():
+        lim = np.asarray(a["limit"], float)
+        if lim.size and np.all(np.isfinite(lim)) and np.all(lim > 0):
+            figures[f"effort_{name}_s"] = float(np.sum(np.asarray(a["integral_sq"]) / lim ** 2))
     fb = s["counters"].get("fallbacks", 0)
     figures["fallbacks"] = float(sum(fb.values()) if isinstance(fb, dict) else fb)
     figures["fault_events"] = float(len(s["faults"]))
