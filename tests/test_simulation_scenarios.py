@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from attopt.cli import main
-from attopt.dynamics.quaternion import quat_conj, quat_mul
+from attopt.dynamics.quaternion import quat_conj, quat_from_axis_angle, quat_mul
 from attopt.errors import SpecError
 from attopt.estimation.analytic import farrenkopf_steady_state
 from attopt.scenario.loader import any_scenario_from_dict, load_any_scenario, \
@@ -174,6 +174,36 @@ def test_fast_path_equals_the_python_loop(pd, allocator):
     assert len(fast.controller_time_s["mrp_feedback"]) == len(slow.controller_time_s[
         "mrp_feedback"])
     assert np.abs(fast.block("h_w")).max() > 0.3          # the momentum limit was in play
+
+
+def test_solar_pressure_follows_the_sun_along_the_run_with_eclipse(pd):
+    # the SRP torque of a scenario uses the Sun model along the run and the orbit's cylindrical
+    # Earth shadow, against the numpy models of attopt.environment.sun and the flat-plate
+    # closed form -P A (1 + rho) nu r_cp x s_B
+    from attopt.dynamics.quaternion import quat_rotate_to_body
+    from attopt.environment.sun import shadow_fraction
+    d = variant(pd, duration_s=3 * 86400, output__settle_s=10, simulation__rate_hz=1,
+                controller__rate_hz=1, simulation__max_step_s=1.0, output__record_rate_hz=1,
+                orbit__epoch_jd=2461023.5,
+                environment={"solar_pressure": {"area_m2": 2.0, "cp_offset_m": [0.1, -0.05, 0.2],
+                                                "reflectivity": 0.4}})
+    sc = any_scenario_from_dict(d, "srp.yaml")
+    env = sc.environment
+    ext = {e.name: e for e in sc.plant.external}["solar_pressure"]
+    t = np.r_[np.linspace(0, 2 * 5736.0, 997), 86400 * np.array([0.5, 1.3, 2.7, 3.0])]
+    r_N, _ = env.orbit.state(t)
+    nu = shadow_fraction(r_N, env.sun.position_N(t), "cylindrical")
+    assert 0.2 < np.mean(nu[:997] == 0) < 0.5            # this orbit has eclipses
+    q = quat_from_axis_angle([0.3, -1.0, 0.5], 1.1)
+    rcp = np.array([0.1, -0.05, 0.2])
+    for ti, nui in zip(t, nu):
+        s_B = quat_rotate_to_body(q, env.sun.direction_N(ti))
+        T_ref = np.cross(rcp, -1361.0 / 299792458.0 * 2.0 * 1.4 * nui * s_B)
+        T = np.asarray(ext.fn(q, np.zeros(3), ti)).ravel()
+        assert np.linalg.norm(T - T_ref) <= 1e-6 * np.linalg.norm(np.cross(rcp, 1.3e-5 * s_B))
+    # the Sun moved by ~3 deg over the three days: the t = 0 direction would be off by that
+    c = env.sun.direction_N(0.0) @ env.sun.direction_N(3 * 86400.0)
+    assert np.arccos(c) > 0.04
 
 
 def test_fast_path_not_taken_where_the_loop_body_is_not_closed_form():

@@ -130,11 +130,15 @@ def residual_dipole(dipole_B_Am2, orbit: KeplerOrbit, field=None) -> ExternalTor
 
 
 def solar_pressure(sun_N, area_m2: float, cp_offset_B_m, reflectivity: float = 0.3,
-                   pressure_N_m2: float = SOLAR_PRESSURE_N_M2) -> ExternalTorque:
+                   pressure_N_m2: float = SOLAR_PRESSURE_N_M2, *,
+                   sun_function: ca.Function | None = None) -> ExternalTorque:
     """Simple solar-radiation-pressure torque (flat "cannonball" model, no eclipse, Sun
     direction fixed in N over the run): force ``F_B = -P A (1 + rho) s_B`` away from the Sun
     (``s_B = A_BN sun_N``, unit), applied at the centre of pressure ``r_cp`` (m, B, from the
-    centre of mass): ``T = r_cp x F_B`` (N m, B). ``reflectivity`` ``rho`` in [0, 1]."""
+    centre of mass): ``T = r_cp x F_B`` (N m, B). ``reflectivity`` ``rho`` in [0, 1].
+    ``sun_function``: a ``casadi.Function`` of the time ``t`` (s) returning the unit Sun
+    direction in N (3,) and the illuminated fraction ``nu`` in [0, 1] (eclipse); when given,
+    ``F_B = -nu P A (1 + rho) s_B(t)`` replaces the fixed ``sun_N``."""
     s_N = _vec3(sun_N, "sun_N")
     n = np.linalg.norm(s_N)
     if n == 0:
@@ -145,8 +149,9 @@ def solar_pressure(sun_N, area_m2: float, cp_offset_B_m, reflectivity: float = 0
     if not 0 <= reflectivity <= 1:
         raise SpecError(f"must be in [0, 1], got {reflectivity!r}", field="reflectivity")
     q, w, t = _sym()
-    s_B = quat_to_dcm_expr(q) @ ca.DM(s_N / n)
-    F = -pressure_N_m2 * area_m2 * (1 + reflectivity) * s_B
+    s_t, nu = (ca.DM(s_N / n), 1.0) if sun_function is None else sun_function(t)
+    s_B = quat_to_dcm_expr(q) @ s_t
+    F = -pressure_N_m2 * area_m2 * (1 + reflectivity) * nu * s_B
     fn = ca.Function("solar_pressure", [q, w, t], [ca.cross(ca.DM(r), F)],
                      ["q_BN", "omega_B", "t"], ["T_B"])
     return ExternalTorque("solar_pressure", fn)

@@ -454,7 +454,7 @@ KEY_DOCS = {
     "SimEnvironmentModel": {
         "gravity_gradient": "gravity-gradient torque with the total inertia J + sum Is a a^T",
         "residual_dipole_Am2": "residual magnetic dipole in B (torque m x B in the field model)",
-        "solar_pressure": "flat-plate solar radiation pressure (Sun direction of t = 0)",
+        "solar_pressure": "flat-plate solar radiation pressure (Sun along the run, cylindrical eclipse)",
         "aerodynamic": "flat-plate drag, non-rotating atmosphere",
         "disturbance_Nm": "constant disturbance torque", "disturbance_frame": "its frame, B or N"},
     "SolarPressureModel": {"area_m2": "illuminated area", "cp_offset_m": "centre of pressure "

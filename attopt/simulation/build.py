@@ -140,7 +140,8 @@ def _plant(problem, env, m: S.ScenarioFile):
         sp = e.solar_pressure
         with _At("environment.solar_pressure"):
             ext.append(TQ.solar_pressure(env.sun.direction_N(0.0), sp.area_m2, sp.cp_offset_m,
-                                         sp.reflectivity))
+                                         sp.reflectivity,
+                                         sun_function=sun_function(env, m.duration_s)))
     if e.aerodynamic is not None:
         a = e.aerodynamic
         with _At("environment.aerodynamic"):
@@ -159,6 +160,31 @@ def _plant(problem, env, m: S.ScenarioFile):
     for name, v in problem.initial.actuator_states.items():
         x0[plant.x_layout[name]] = v
     return plant, x0
+
+
+def sun_function(env, duration_s: float):
+    """``casadi.Function('sun', [t], [s_N, nu])`` along a run of ``duration_s`` (s): the unit
+    geocentric Sun direction in N of ``env.sun`` (:mod:`attopt.environment.sun`) at nodes at
+    most a day apart from ``t = 0`` to the end, linearly interpolated and renormalised (the
+    Sun moves ~1 deg/day on a great circle: the interpolated direction stays on it, off in
+    time by < 1e-6 rad), and the illuminated fraction ``nu`` of the orbit's position in the
+    Earth's cylindrical shadow (0 or 1: ``along . s < 0`` and ``|r_N - (r_N . s) s| < R_E``;
+    the numpy twin is :func:`~attopt.environment.sun.shadow_fraction` with ``"cylindrical"``;
+    the conical penumbra, ~10 s in LEO, is not resolved)."""
+    import casadi as ca
+
+    from attopt.environment.orbit import R_EARTH
+    n = max(2, int(np.ceil(max(duration_s, 1.0) / 86400.0)) + 1)
+    tn = np.linspace(0.0, max(duration_s, 1.0), n)
+    sn = np.atleast_2d(env.sun.direction_N(tn))
+    t = ca.SX.sym("t")
+    s = ca.vertcat(*[ca.pw_lin(t, ca.DM(tn), ca.DM(sn[:, i])) for i in range(3)])
+    s = s / ca.norm_2(s)
+    r_N, _ = env.orbit.state_function()(t)
+    along = ca.dot(r_N, s)
+    perp = ca.norm_2(r_N - along * s)
+    nu = ca.if_else(ca.logic_and(along < 0, perp < R_EARTH), 0.0, 1.0)
+    return ca.Function("sun", [t], [s, nu], ["t"], ["sun_N", "illumination"])
 
 
 def _divides(rate, clock, field):
