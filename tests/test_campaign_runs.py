@@ -61,6 +61,9 @@ def test_resolve_matches_closed_form_per_run(reference):
     u = df["draw.actuators[0].max_torque_Nm[2]"]
     np.testing.assert_allclose(df.final_time_s, single_axis_time(J, u, THETA), rtol=1e-6)
     assert J.min() >= 0.8 * J_Z and J.max() <= 1.2 * J_Z and J.nunique() == 4
+    # verified solves: every constraint within a small fraction of its limit (dimensionless)
+    assert "max_constraint_violation" not in df and \
+        df.max_relative_constraint_violation.between(0, 1e-4).all()
 
 
 def test_two_local_workers_give_the_identical_table(reference, tmp_path):

@@ -7,7 +7,8 @@ Kinds and their figures (units in the names):
 ``slew`` / ``resolve`` (default)
     :func:`attopt.mpc.slew.solve` on every drawn problem: ``final_time_s``, ``objective``,
     ``eigenaxis_time_s`` (closed form for the drawn problem), ``final_time_over_eigenaxis``,
-    ``integration_defect``, ``max_constraint_violation``, ``final_attitude_error_deg``,
+    ``integration_defect``, ``max_relative_constraint_violation`` (each violation over its
+    limit: one maximum over mixed units would mean nothing), ``final_attitude_error_deg``,
     ``final_rate_error_deg_s``, ``max_rate_deg_s``, ``iterations``, ``solver_wall_s``; histories
     ``attitude_error_deg`` (angle to the target attitude) and ``rate_deg_s`` (|omega|).
 ``slew`` / ``open_loop``
@@ -110,7 +111,7 @@ def _slew_resolve(campaign, draw, source):
         "final_time_s": float(sol.final_time_s), "objective": float(sol.objective),
         "eigenaxis_time_s": ea, "final_time_over_eigenaxis": float(sol.final_time_s) / ea,
         "integration_defect": float(v.integration_defect),
-        "max_constraint_violation": float(v.max_constraint_violation),
+        "max_relative_constraint_violation": float(s["max_relative_constraint_violation"]),
         "final_attitude_error_deg": float(v.final_attitude_error_rad) * RAD2DEG,
         "final_rate_error_deg_s": float(v.final_rate_error_rad_s) * RAD2DEG,
         "max_rate_deg_s": float(np.max(np.linalg.norm(w, axis=1))) * RAD2DEG,
