@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 from pathlib import Path
 
 import numpy as np
@@ -274,6 +275,17 @@ def test_progress_only_when_asked(tmp_path, capsys):
     assert main(["solve", str(f), "--out", str(tmp_path / "b"), "--no-plots", "-v"]) == 0
     err = capsys.readouterr().err
     assert "start 1 of 2" in err and "start 2 of 2" in err and "elapsed" in err
+
+
+def test_ipopt_output_only_with_vv(tmp_path, capfd):
+    f = _yaml(tmp_path, B1A, solver__multistart=1, solver__intervals=20)
+    assert main(["solve", str(f), "--out", str(tmp_path / "a"), "--no-plots", "-v"]) == 0
+    cap = capfd.readouterr()
+    assert "start 1 of 1" in cap.err and not re.search(r"iter\s+objective\s+inf_pr",
+                                                        cap.err + cap.out)
+    assert main(["solve", str(f), "--out", str(tmp_path / "b"), "--no-plots", "-vv"]) == 0
+    cap = capfd.readouterr()
+    assert re.search(r"iter\s+objective\s+inf_pr", cap.err + cap.out)   # IPOPT's own table
 
 
 def test_campaign_verbosity(tmp_path, capsys):
