@@ -323,3 +323,15 @@ def test_whole_number_written_for_a_real_field_can_be_dispersed():
     c = _camp({"actuators[0].max_torque_Nm": {"type": "normal", "sigma": 0.01}},
               nominal=nominal)
     assert all(isinstance(v, float) for v in c.draw(0).document["actuators"][0]["max_torque_Nm"])
+
+
+def test_every_campaign_key_is_documented():
+    """docs/campaign-schema.md names every key of every campaign model (and every distribution
+    type), so the reference cannot drift from the loader."""
+    doc = (ROOT / "docs" / "campaign-schema.md").read_text(encoding="utf-8")
+    models = [S.CampaignFile, S.RequirementModel, S.SlewOptionsModel, S.OutputModel,
+              *S.DISTRIBUTION_MODELS.values()]
+    missing = sorted({(m.__name__, k) for m in models for k in m.model_fields
+                      if f"`{k}`" not in doc and f"{k}:" not in doc})
+    assert not missing, missing
+    assert all(f"`{t}`" in doc for t in S.DISTRIBUTION_MODELS)
