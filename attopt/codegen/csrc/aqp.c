@@ -235,13 +235,21 @@ static void delete_constraint(aqp_ws *w, int *iq, int l)
     }
 }
 
+/* 1 if the len entries are finite: v - v is 0 for a finite v and NaN for inf or NaN, so the
+ * sums are 0 exactly when every entry is finite (no branch per entry, four chains) */
 static int all_finite(const at_real *v, int len)
 {
+    at_real z0 = AT_LIT(0.0), z1 = AT_LIT(0.0), z2 = AT_LIT(0.0), z3 = AT_LIT(0.0);
     int i;
     if (v == 0) return 1;
-    for (i = 0; i < len; ++i)
-        if (!AT_ISFINITE(v[i])) return 0;
-    return 1;
+    for (i = 0; i + 3 < len; i += 4) {
+        z0 += v[i] - v[i];
+        z1 += v[i + 1] - v[i + 1];
+        z2 += v[i + 2] - v[i + 2];
+        z3 += v[i + 3] - v[i + 3];
+    }
+    for (; i < len; ++i) z0 += v[i] - v[i];
+    return (z0 + z1) + (z2 + z3) == AT_LIT(0.0);
 }
 
 static int no_nan(const at_real *v, int len)
@@ -257,6 +265,18 @@ static int no_nan(const at_real *v, int len)
  * scratch T (row j of U scales, then updates the rows below: contiguous, vectorisable loops;
  * the same sequence of subtractions as the dot-product form), then L = U'.  Returns 0 if H is
  * not (numerically) positive definite. */
+/* y -= a x over len entries (y and x distinct rows: restrict lets the compiler pack the pairs
+ * into vector operations, with the same operations and result as the plain loop) */
+static void sub_scaled(at_real *restrict y, const at_real *restrict x, at_real a, int len)
+{
+    int i;
+    for (i = 0; i + 1 < len; i += 2) {
+        y[i] -= a * x[i];
+        y[i + 1] -= a * x[i + 1];
+    }
+    if (i < len) y[i] -= a * x[i];
+}
+
 static int chol_L(const at_real *H, int n, at_real *L, at_real *T)
 {
     int i, j, k;
@@ -273,10 +293,9 @@ static int chol_L(const at_real *H, int n, at_real *L, at_real *T)
         Uj[j] = d;
         for (i = j + 1; i < n; ++i) Uj[i] = Uj[i] / d;
         for (k = j + 1; k < n; ++k) {
-            at_real *Uk = T + (size_t)k * (size_t)n;
             const at_real ujk = Uj[k];
             if (ujk == AT_LIT(0.0)) continue;
-            for (i = k; i < n; ++i) Uk[i] -= ujk * Uj[i];
+            sub_scaled(T + (size_t)k * (size_t)n + k, Uj + k, ujk, n - k);
         }
     }
     for (i = 0; i < n; ++i)
@@ -308,10 +327,8 @@ static void build_J(const at_real *L, int n, at_real *J)
 int aqp_factor(const at_real *H, int n, at_real *work)
 {
     at_real *L = work + 2 * (size_t)n * (size_t)n;
-    int i;
     if (n < 1) return AQP_BAD_DIMENSION;
-    for (i = 0; i < n * n; ++i)
-        if (!AT_ISFINITE(H[i])) return AQP_NONFINITE_INPUT;
+    if (!all_finite(H, n * n)) return AQP_NONFINITE_INPUT;
     return chol_L(H, n, L, work) ? AQP_OK : AQP_NOT_CONVEX;
 }
 

@@ -61,12 +61,20 @@ static int s_iwork[AQP_IWORK_SIZE(NMPC_NV, 0, NMPC_NROW1)];
 static at_real amax(at_real a, at_real b) { return a > b ? a : b; }
 static at_real clip(at_real v, at_real lo, at_real up) { return v < lo ? lo : (v > up ? up : v); }
 
+/* 1 if the n entries are finite: v - v is 0 for a finite v and NaN for inf or NaN, so the
+ * sums below are 0 exactly when every entry is finite (no branch per entry, four chains) */
 static int finite_n(const at_real *v, int n)
 {
+    at_real z0 = AT_LIT(0.0), z1 = AT_LIT(0.0), z2 = AT_LIT(0.0), z3 = AT_LIT(0.0);
     int i;
-    for (i = 0; i < n; ++i)
-        if (!AT_ISFINITE(v[i])) return 0;
-    return 1;
+    for (i = 0; i + 3 < n; i += 4) {
+        z0 += v[i] - v[i];
+        z1 += v[i + 1] - v[i + 1];
+        z2 += v[i + 2] - v[i + 2];
+        z3 += v[i + 3] - v[i + 3];
+    }
+    for (; i < n; ++i) z0 += v[i] - v[i];
+    return (z0 + z1) + (z2 + z3) == AT_LIT(0.0);
 }
 
 /* one general row: K = D G + extra (D col-major nd x NX, row i; G given by its rows
@@ -198,16 +206,17 @@ static void condense_cost(void)
                         acc += W[r * NMPC_NX + nmpc_a_row[e]] * Aj[nmpc_a_row[e] + m * NMPC_NX];
                     T[r * NMPC_NX + m] = acc;
                 }
-            for (m = 0; m < NMPC_NX; ++m) {         /* W = A_j' T, w = A_j' w */
+            for (m = 0; m < NMPC_NX; ++m) {         /* W = A_j' T (symmetric), w = A_j' w */
                 at_real acc = AT_LIT(0.0);
-                for (c = 0; c < NMPC_NX; ++c) W[m * NMPC_NX + c] = AT_LIT(0.0);
+                for (c = m; c < NMPC_NX; ++c) W[m * NMPC_NX + c] = AT_LIT(0.0);
                 for (e = nmpc_a_colptr[m]; e < nmpc_a_colptr[m + 1]; ++e) {
                     const int rr = nmpc_a_row[e];
                     const at_real a = Aj[rr + m * NMPC_NX];
-                    for (c = 0; c < NMPC_NX; ++c) W[m * NMPC_NX + c] += a * T[rr * NMPC_NX + c];
+                    for (c = m; c < NMPC_NX; ++c) W[m * NMPC_NX + c] += a * T[rr * NMPC_NX + c];
                     acc += a * w[rr];
                 }
                 wt[m] = acc;
+                for (c = 0; c < m; ++c) W[m * NMPC_NX + c] = W[c * NMPC_NX + m];
             }
             memcpy(w, wt, sizeof w);
             add_cost(j, W, w);
