@@ -12,10 +12,9 @@ import pytest
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from attopt.dynamics.quaternion import quat_rotate_to_inertial  # noqa: E402
 from attopt.mpc.slew import solve  # noqa: E402
 from attopt.plots import sky  # noqa: E402
-from attopt.plots.slew import animate_solution, plot_solution  # noqa: E402
+from attopt.plots.slew import animate_solution, cone_angles, plot_solution  # noqa: E402
 from attopt.problem.examples import bilimoria_wie_180  # noqa: E402
 from attopt.problem.spec import Cone, ConeKind  # noqa: E402
 
@@ -74,12 +73,19 @@ def test_plot_solution_creates_its_folder(coned, tmp_path):
 
 
 def test_cone_angle_respects_the_limit(coned):
-    """The quantity the cones.png panel shows, recomputed from the dense trajectory: the
+    """The quantity the cones.png panel shows (cone_angles), against the same angle recomputed
+    here from the dense trajectory through the DCM (not the plot's quaternion rotation): the
     boresight never comes within the half-angle of the keep-out direction."""
+    from attopt.dynamics.quaternion import quat_to_dcm
     c = coned.problem.cones[0]
-    q = coned.verification.x_fine[:, 0:4]
-    b = quat_rotate_to_inertial(q / np.linalg.norm(q, axis=1, keepdims=True), c.boresight_B)
+    layout = coned.problem.plant().x_layout
+    q = np.asarray(coned.verification.x_fine)[:, layout["q_BN"]]
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    b = np.array([quat_to_dcm(qk).T @ c.boresight_B for qk in q])     # C_BN' maps B -> N
     ang = np.arccos(np.clip(b @ c.direction_N, -1, 1))
+    t, shown = cone_angles(coned)
+    np.testing.assert_allclose(shown[c.name], ang, atol=1e-9)
+    assert t.shape == ang.shape and t[-1] == pytest.approx(coned.final_time_s)
     assert ang.min() >= c.half_angle_rad - 1e-5
     assert coned.summary()["constraints"]["keep_out:below"]["margin"] == pytest.approx(
         ang.min() - c.half_angle_rad, abs=1e-6)
@@ -104,7 +110,9 @@ def test_solution_save_round_trip(coned, tmp_path):
     s = coned.save(tmp_path / "o", plots=False)
     csv = np.loadtxt(tmp_path / "o" / "trajectory.csv", delimiter=",", skiprows=1)
     np.testing.assert_allclose(csv[:, 0], coned.t, rtol=1e-11)
-    np.testing.assert_allclose(csv[:, 5:8], coned.x["omega_B"], rtol=1e-10, atol=1e-14)
+    cols = (tmp_path / "o" / "trajectory.csv").read_text().splitlines()[0].split(",")
+    w = csv[:, [cols.index(f"omega_B_{c}_rad_s") for c in "xyz"]]
+    np.testing.assert_allclose(w, coned.x["omega_B"], rtol=1e-10, atol=1e-14)
     assert s["objective_unit"] == "s" and s["final_time_s"] == coned.final_time_s
 
 

@@ -29,7 +29,7 @@ from attopt.dynamics.quaternion import quat_angle, quat_error, quat_rotate_to_in
 from attopt.plots import sky
 from attopt.problem.spec import ConeKind
 
-__all__ = ["plot_solution", "animate_solution"]
+__all__ = ["plot_solution", "animate_solution", "cone_angles"]
 
 
 def _plt():
@@ -39,8 +39,23 @@ def _plt():
     return plt
 
 
-def _unit_q(X):
-    return X[:, 0:4] / np.linalg.norm(X[:, 0:4], axis=1, keepdims=True)
+def _unit_q(q):
+    q = np.asarray(q, float)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def cone_angles(sol) -> tuple:
+    """``(t_s, {cone name: angle_rad})``: the angle between each cone's body boresight, turned
+    into ``N`` along the verification's dense trajectory, and the cone's direction in ``N``
+    (rad) -- what ``cones.png`` draws against the half-angle."""
+    ver = sol.verification
+    xs = sol.problem.plant().x_layout.split(np.asarray(ver.x_fine))
+    q = _unit_q(xs["q_BN"])
+    out = {}
+    for c in sol.problem.cones:
+        b_N = quat_rotate_to_inertial(q, np.asarray(c.boresight_B, float))
+        out[c.name] = np.arccos(np.clip(b_N @ np.asarray(c.direction_N, float), -1.0, 1.0))
+    return np.asarray(ver.t_fine), out
 
 
 def _boresights(problem):
@@ -121,10 +136,9 @@ def plot_solution(sol, out_dir) -> list:
 
     if problem.cones:
         fig, ax = plt.subplots(figsize=(8, 4))
+        _, angles = cone_angles(sol)
         for k, c in enumerate(problem.cones):
-            b_N = quat_rotate_to_inertial(q, np.asarray(c.boresight_B))
-            ang = np.degrees(np.arccos(np.clip(b_N @ np.asarray(c.direction_N), -1, 1)))
-            ax.plot(t, ang, color=f"C{k}", label=f"{c.kind.value} '{c.name}'")
+            ax.plot(t, np.degrees(angles[c.name]), color=f"C{k}", label=f"{c.kind.value} '{c.name}'")
             ax.axhline(np.degrees(c.half_angle_rad), color=f"C{k}", ls="--", lw=0.9)
             lo, hi = (0, np.degrees(c.half_angle_rad)) if c.kind is ConeKind.KEEP_OUT else \
                 (np.degrees(c.half_angle_rad), 180)
