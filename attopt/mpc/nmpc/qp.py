@@ -48,7 +48,8 @@ _DUAL_TOL = 1e-12
 
 _EMPTY = np.zeros(0, dtype=np.intp)
 MAX_FIXES = 4
-"""Working-set changes tried in the feedback when the guess is refused, before DAQP."""
+"""Working-set changes tried in the feedback when the guess is refused, before DAQP (none when
+the guess violates more than this many bounds and rows at once)."""
 
 SCREEN = 0.25
 """Two-sided QP rows farther than this fraction of their range from both bounds at the
@@ -360,6 +361,12 @@ class DenseEngine:
                               f"working set of the shifted plan, {fix} change(s) (KKT verified)")
                     self._sense, self._need_daqp = sense, False
                     break
+                if fix == 0:  # many primal violations: a large change, straight to DAQP
+                    bad = (y < lo) | (y > up)
+                    n_v, nd = self.condenser.n_v, iA.size + iW.size
+                    if np.count_nonzero(bad[:n_v]) + np.count_nonzero(bad[n_v + nd:]) > \
+                            MAX_FIXES:
+                        break
                 new = self._fix(sense, y, lo, up, iA, iW) if fix < MAX_FIXES else None
                 fast = None if new is None else self._guess(data, new)
                 if fast is None:
