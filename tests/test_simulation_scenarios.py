@@ -263,9 +263,10 @@ def test_closed_loop_mekf_is_consistent_over_a_monte_carlo(gyro_hz):
     d = variant(d, faults=None, hardware=None, duration_s=100, output__settle_s=10,
                 sensors__gyro__rate_hz=gyro_hz)
     n = 5
-    Z = []
+    Z, ratio = [], []
     for seed in range(n):
         r = simulate(any_scenario_from_dict(variant(d, seed=seed), "mc.yaml"))
+        ratio.append(summarise(r)["estimation_error"]["rms_over_total_sigma"])
         ok = r.t_s >= 10
         dth = rotvec_from_quat(quat_mul(quat_conj(r.q_est_BN[ok]), r.block("q_BN")[ok]))
         Z.append(dth / r.sigma_att_rad[ok])
@@ -274,6 +275,8 @@ def test_closed_loop_mekf_is_consistent_over_a_monte_carlo(gyro_hz):
     nees = np.mean(np.sum(Z ** 2, axis=1))
     assert chi2.ppf(0.005, 3 * n) / n < nees < chi2.ppf(0.995, 3 * n) / n
     np.testing.assert_allclose(np.sqrt(np.mean(Z ** 2, axis=0)), 1.0, atol=0.2)
+    # the summary's consistency figure (error angle RMS / sqrt(trace P_aa)), seed-averaged
+    assert np.mean(ratio) == pytest.approx(1.0, abs=0.2)
 
 
 @pytest.mark.slow

@@ -98,6 +98,13 @@ def summarise(run: SimulationRun) -> dict:
     s["estimation_error"] = {"after_settle": _stats_deg(run.err_est_rad[ok]),
                              "sigma_att_max_after_settle_deg":
                              float(np.max(run.sigma_att_rad[ok]) * RAD2DEG)}
+    # the error angle against the filter's total attitude sigma sqrt(trace P_aa) (1 for a
+    # consistent filter; the largest per-axis sigma above is not its scale)
+    tr = np.sum(run.sigma_att_rad[ok] ** 2, axis=1)
+    ee = run.err_est_rad[ok]
+    if len(ee) and np.mean(tr) > 0 and np.all(np.isfinite(ee)):
+        s["estimation_error"]["rms_over_total_sigma"] = float(np.sqrt(np.mean(ee ** 2)
+                                                                      / np.mean(tr)))
     acts = {}
     dt = np.diff(run.t_s, append=run.t_s[-1])
     for b in pl.u_layout.blocks:
