@@ -372,6 +372,8 @@ def validate_campaign_dict(data, source: str) -> CampaignFile:
             lines.append((field, _message(e)))
         if len(lines) == 1:
             raise SpecError(lines[0][1], field=lines[0][0], source=source) from None
-        raise SpecError(f"{len(lines)} problems: " + "; ".join(f"field '{f}': {m}"
-                                                              for f, m in lines),
-                        field=lines[0][0], source=source) from None
+        # as the problem and scenario loaders: the first two, and how many more
+        shown = "; ".join(f"field '{f}': {m if len(m) <= 120 else m[:117] + '...'}"
+                          for f, m in lines[:2])
+        more = f" (and {len(lines) - 2} more)" if len(lines) > 2 else ""
+        raise SpecError(f"{len(lines)} problems: {shown}{more}", source=source) from None
