@@ -13,7 +13,9 @@ hardware     delay, quantisation, failure, saturation, hold, thruster PWM/PWPF
 controllers  the Controller interface, guidance, mrpFeedback PD/PID, B-dot, dumping, tracking
 nmpc         adapter of :class:`attopt.mpc.nmpc.NMPC` to the Controller interface
 navigation   perfect knowledge, or gyro + sensors + MEKF
-loop         the loop itself and the run record
+loop         the loop itself and the run record (``SimulationRun.save(dir)``)
+fastpath     the periods with a closed-form loop body compiled in chunks (PD + wheels + QP)
+compiled     the whole perfect-knowledge PD + pinv loop as one mapaccum fold (benchmark)
 build        scenario file -> plant, controllers, navigation, hardware
 run          simulate(), summary and outputs
 """
