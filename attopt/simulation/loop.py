@@ -15,6 +15,13 @@ Timing (one loop period ``dt_s``, the truth's control period; every rate divides
 So a command computed from the state at ``t_k`` acts on ``[t_k, t_k+1)`` (plus any hardware
 delay) -- the sample-and-hold convention of Basilisk's flight-software tasks.
 
+Fast path: where the whole loop body is closed form (perfect navigation, one mrpFeedback
+holding an inertial target, wheels through the QP or pseudo-inverse allocation, plain
+hardware), the periods are flown compiled in chunks by :mod:`attopt.simulation.fastpath` and
+any period whose QP answer is not the pseudo-inverse goes through this Python loop; same
+results to rounding, ``counters['fast_path']`` says how many periods took it (``fast_path=False``
+turns it off).
+
 Actuator failure handling: the failed actuator delivers nothing from its failure time; the
 allocator is reconfigured without it ``detection_delay_s`` later (FDIR), so the remaining set
 takes over (a wheel failure on a 4-wheel pyramid leaves 3 wheels, still three-axis).
