@@ -326,3 +326,22 @@ def test_core_imports_without_dask_or_pandas():
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_force_discards_a_folder_with_a_link_without_following_it(tmp_path):
+    keep = tmp_path / "elsewhere"
+    keep.mkdir()
+    (keep / "precious.txt").write_text("x")
+    out = tmp_path / "out"
+    (out / "sub").mkdir(parents=True)
+    (out / "sub" / "f.txt").write_text("old")
+    (out / "link").symlink_to(keep, target_is_directory=True)
+    camp = load_campaign(_write(tmp_path, runs=2, slew={"mode": "eigenaxis"}))
+    with pytest.raises(SpecError, match="holds no campaign"):
+        execute(camp, out, workers=1, progress=False)
+    assert (out / "sub" / "f.txt").exists()                     # refused: nothing touched
+    res = execute(camp, out, workers=1, progress=False, force=True)
+    assert res.n_runs == 2 and sorted(p.name for p in out.iterdir()) == ["campaign.json",
+                                                                         "runs"]
+    assert (keep / "precious.txt").read_text() == "x"           # the link was not followed
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.yaml", "elsewhere", "out"]

@@ -17,6 +17,7 @@ campaign resumable.
 from __future__ import annotations
 
 import json
+import os
 import re
 from pathlib import Path
 
@@ -89,11 +90,18 @@ class RunStore:
         return store
 
     def _discard(self):
-        for p in sorted(self.root.rglob("*"), key=lambda p: len(p.parts), reverse=True):
-            if p.is_dir():
-                p.rmdir()
-            else:
-                p.unlink()
+        """Empty the folder (``--force``): its entries are moved aside in one rename and then
+        removed; symbolic links are removed, never followed."""
+        import shutil
+        import uuid
+        old = self.root.absolute().parent / f".attopt-old-{uuid.uuid4().hex[:12]}"
+        try:
+            os.rename(self.root, old)
+            self.root.mkdir()
+        except OSError as err:
+            raise SpecError(f"cannot discard {str(self.root)!r}: {err.strerror or err}",
+                            field="--out") from None
+        shutil.rmtree(old, ignore_errors=True)
 
     # ---- runs ------------------------------------------------------------------------------
     def json_path(self, index: int) -> Path:
