@@ -84,7 +84,7 @@ def _basilisk_slew():
     return sig, om, speeds
 
 
-def _attopt_slew():
+def _attopt_slew(fast_path=True):
     J = J_HUB - JS * A_PYR @ A_PYR.T
     spec = WheelArraySpec(axes_B=A_PYR, spin_inertia_kg_m2=JS, max_torque_Nm=U_MAX,
                           max_momentum_Nms=100.0)
@@ -97,7 +97,7 @@ def _attopt_slew():
                                      np.array(b.upper))}
     loop = ClosedLoop(plant, x0, DT_FSW, controllers=[c], navigation=TruthNavigation(plant),
                       allocation=TorqueAllocation("pinv", spec), hardware=hw, guidance=g,
-                      substeps=int(round(DT_FSW / DT_DYN)))
+                      substeps=int(round(DT_FSW / DT_DYN)), fast_path=fast_path)
     return loop.run(T_END)
 
 
@@ -155,9 +155,13 @@ def test_mrp_feedback_law_equals_basilisk_module():
     assert np.abs(mine[-1] - mine[0]).max() > 1e-6           # the integral term did act
 
 
-def test_closed_loop_slew_matches_basilisk():
+@pytest.mark.parametrize("fast_path", [True, False], ids=["fast_path", "python_loop"])
+def test_closed_loop_slew_matches_basilisk(fast_path):
     sig, om, speeds = _basilisk_slew()
-    run = _attopt_slew()
+    run = _attopt_slew(fast_path)
+    # the fast path (attopt.simulation.fastpath) flies every period here (pinv allocation)
+    assert run.counters["fast_path"]["periods"] == (run.counters["loop_periods"]
+                                                    if fast_path else 0)
     n = min(len(sig), len(run.t_s))
     q_b = quat_from_mrp(sig[:n])
     ang = _angle(q_b, run.block("q_BN")[:n])
