@@ -79,11 +79,9 @@ def _yaml_keys():
 YAML_KEYS = _yaml_keys()
 DOCS = [(f, yaml.safe_load(f.read_text())) for f in FILES]
 KNOWN = [(f, d) for f, d in DOCS if _kind(d) in LOADERS]
-MINE = ("problem", "scenario")   # kinds that meet the contract (campaign, nmpc: reported)
+MINE = ("problem", "scenario", "nmpc")   # kinds that meet the contract (campaign: reported)
 _OTHERS = {"campaign": "campaign loader: own copy of the message formatter, values echoed in "
-                       "full (reported)",
-           "nmpc": "NMPC schema's _Strict derives from BaseModel, not StrictModel: 1e308 "
-                   "accepted (reported)"}
+                       "full (reported)"}
 
 
 def _params():

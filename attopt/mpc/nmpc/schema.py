@@ -10,16 +10,19 @@ from __future__ import annotations
 import math
 from typing import Dict, List, Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 
 from attopt.errors import SpecError
+from attopt.schema_base import StrictModel
 
 __all__ = ["NMPCFile", "spec_from_dict"]
 
 Vec3 = List[float]
 
 
-class _Strict(BaseModel):
+class _Strict(StrictModel):
+    """The project's strict base: unknown keys refused, every number finite and in range."""
+
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
