@@ -131,10 +131,11 @@ static void put_block(int i, int j, const at_real *Bi, const at_real *Z)
             const at_real b = Bi[r + a * NMPC_NX];
             for (c = 0; c < NMPC_NU; ++c) acc[c] += b * Z[r * NMPC_NU + c];
         }
-        for (c = 0; c < NMPC_NU; ++c) {
+        for (c = 0; c < NMPC_NU; ++c) {   /* H exactly symmetric (upper half of (j, j)) */
             const at_real v = AT_LIT(2.0) * acc[c];
+            if (i == j && c < a) continue;
             s_H[(i * NMPC_NU + a) * NMPC_NV + j * NMPC_NU + c] = v;
-            if (i != j) s_H[(j * NMPC_NU + c) * NMPC_NV + i * NMPC_NU + a] = v;
+            s_H[(j * NMPC_NU + c) * NMPC_NV + i * NMPC_NU + a] = v;
         }
     }
 }
@@ -221,6 +222,20 @@ static void condense_cost(void)
             memcpy(w, wt, sizeof w);
             add_cost(j, W, w);
         }
+    }
+}
+
+/* y = y0 + H v (y0 = 0 for none) with the symmetric H of the QP, as axpys over the rows of H:
+ * y_i sums H_ij v_j in the order of j as the row dot product would (the same result), but
+ * without its chain of dependent additions */
+static void h_times(const at_real *y0, const at_real *v, at_real *restrict y)
+{
+    int i, j;
+    for (i = 0; i < NMPC_NV; ++i) y[i] = y0 != 0 ? y0[i] : AT_LIT(0.0);
+    for (j = 0; j < NMPC_NV; ++j) {
+        const at_real vj = v[j];
+        const at_real *restrict Hj = s_H + j * NMPC_NV;
+        for (i = 0; i < NMPC_NV; ++i) y[i] += Hj[i] * vj;
     }
 }
 
@@ -436,12 +451,8 @@ static int reduced_rounds(const aqp_settings *set, int prefactored, int *iters)
         /* KKT of the full QP: multipliers of the fixed bounds must be >= 0 */
         for (i = 0; i < NMPC_NV; ++i) s_v[i] = s_xW[i];
         for (a = 0; a < s_nfree; ++a) s_v[s_free[a]] = s_vF[a];
-        for (i = 0; i < NMPC_NV; ++i) {
-            at_real acc = s_g[i];
-            for (j = 0; j < NMPC_NV; ++j) acc += s_H[i * NMPC_NV + j] * s_v[j];
-            s_grad[i] = acc;
-            gmax = amax(gmax, AT_FABS(acc));
-        }
+        h_times(s_g, s_v, s_grad);
+        for (i = 0; i < NMPC_NV; ++i) gmax = amax(gmax, AT_FABS(s_grad[i]));
         for (i = 0; i < NMPC_NROW; ++i) {
             const at_real y = s_lam[2 * s_nfree + i] - s_lam[2 * s_nfree + NMPC_NROW + i];
             if (y == AT_LIT(0.0)) continue;
@@ -485,10 +496,13 @@ static int guess_from_unconstrained(void)
         for (k = 0; k < i; ++k) v -= L[i * NMPC_NV + k] * y[k];
         y[i] = v / L[i * NMPC_NV + i];
     }
-    for (i = NMPC_NV - 1; i >= 0; --i) {
-        at_real v = y[i];
-        for (k = i + 1; k < NMPC_NV; ++k) v -= L[k * NMPC_NV + i] * x[k];
-        x[i] = v / L[i * NMPC_NV + i];
+    for (i = 0; i < NMPC_NV; ++i) x[i] = y[i];
+    for (i = NMPC_NV - 1; i >= 0; --i) {      /* L'x = y by columns of L' (rows of L) */
+        const at_real *Li = L + i * NMPC_NV;
+        at_real xi;
+        x[i] /= Li[i];
+        xi = x[i];
+        for (k = 0; k < i; ++k) x[k] -= Li[k] * xi;
     }
     s_nfree = 0;
     for (i = 0; i < NMPC_NV; ++i) {
@@ -579,11 +593,8 @@ int nmpc_feedback(const at_real dx0[NMPC_NX], at_real *dX, at_real *dU, at_real 
     if (s != 0)
         for (i = 0; i < NMPC_N * NMPC_NS; ++i) s[i] = s_v[NU_T + i];
     /* KKT residual: max(|H v|, max |d_k|, |dx0|, hard violation at z) */
-    for (i = 0; i < NMPC_NV; ++i) {
-        at_real acc = AT_LIT(0.0);
-        for (j = 0; j < NMPC_NV; ++j) acc += s_H[i * NMPC_NV + j] * s_v[j];
-        res = amax(res, AT_FABS(acc));
-    }
+    h_times(0, s_v, s_grad);
+    for (i = 0; i < NMPC_NV; ++i) res = amax(res, AT_FABS(s_grad[i]));
     res = amax(res, s_dmax);
     for (i = 0; i < NMPC_NX; ++i) res = amax(res, AT_FABS(dx0[i]));
     res = amax(res, s_viol);
