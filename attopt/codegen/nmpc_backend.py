@@ -69,24 +69,37 @@ class CEngine:
         vp = ctypes.c_void_p
         self._lib.nmpc_prepare.argtypes = [vp, vp, vp]
         self._lib.nmpc_feedback.argtypes = [vp, vp, vp, vp, vp, vp]
+        self._lib.nmpc_prepare.restype = ctypes.c_int
+        self._lib.nmpc_feedback.restype = ctypes.c_int
+        self._prepare_c = self._lib.nmpc_prepare      # bound once: no attribute look-up per call
+        self._feedback_c = self._lib.nmpc_feedback
         N, nx, nu, ns = form.N, form.n_x, form.n_u, form.n_s
+        self._ns = ns
+        # preallocated input and output buffers; their addresses are taken once (ctypes'
+        # .ctypes.data / data_as cost about a microsecond each per call).  Inputs are copied
+        # in with np.copyto, which also casts (float build) and refuses a wrong shape.
+        self._X = np.zeros((N + 1, nx), self._dt)
+        self._U = np.zeros((N, nu), self._dt)
+        self._P = np.zeros((N + 1, form.n_p), self._dt)
+        self._dx0 = np.zeros(nx, self._dt)
         self._dX = np.zeros((N + 1, nx), self._dt)
         self._dU = np.zeros((N, nu), self._dt)
         self._s = np.zeros((N, max(ns, 1)), self._dt)
         self._kkt = np.zeros(1, self._dt)
         self._it = np.zeros(1, np.intc)
-        # addresses of the output buffers, once (ctypes' data_as costs microseconds per call)
+        self._in = (self._X.ctypes.data, self._U.ctypes.data, self._P.ctypes.data)
+        self._dx0_addr = self._dx0.ctypes.data
         self._out = (self._dX.ctypes.data, self._dU.ctypes.data, self._s.ctypes.data,
                      self._kkt.ctypes.data, self._it.ctypes.data)
+        self._detail = {0: "attopt C QP status 0"}
         self._token = 0
 
     def prepare(self, Xbar, Ubar, P):
         """Linearise and condense in C at the iterate (arrays node-major, SI)."""
-        X = np.ascontiguousarray(Xbar, self._dt)
-        U = np.ascontiguousarray(Ubar, self._dt)
-        Pp = np.ascontiguousarray(P, self._dt)
-        rc = self._lib.nmpc_prepare(X.ctypes.data, U.ctypes.data, Pp.ctypes.data)
-        if rc != 0:
+        np.copyto(self._X, Xbar, casting="same_kind")
+        np.copyto(self._U, Ubar, casting="same_kind")
+        np.copyto(self._P, P, casting="same_kind")
+        if self._prepare_c(*self._in) != 0:
             raise NonFiniteError("the model produced non-finite values in the preparation (C)")
         self._token += 1
         return self._token
@@ -95,14 +108,17 @@ class CEngine:
         """The QP in C for ``dx0 = x0 - xbar_0`` (after :meth:`prepare`)."""
         if data != self._token:
             raise RuntimeError("feedback on a preparation that is not the last one")
-        d = np.ascontiguousarray(dx0, self._dt)
-        st = self._lib.nmpc_feedback(d.ctypes.data, *self._out)
-        ns = self.form.n_s
-        dX = np.array(self._dX, dtype=float)
-        dU = np.array(self._dU, dtype=float)
-        s = np.array(self._s[:, :ns], dtype=float)
-        return self._QPStep(dX, dU, s, st == 0, f"attopt C QP status {st}",
-                            float(self._kkt[0]), int(self._it[0]))
+        np.copyto(self._dx0, dx0, casting="same_kind")
+        st = self._feedback_c(self._dx0_addr, *self._out)
+        detail = self._detail.get(st)
+        if detail is None:
+            detail = f"attopt C QP status {st}"
+        if self.float32:
+            dX, dU = self._dX.astype(float), self._dU.astype(float)
+            s = self._s[:, :self._ns].astype(float)
+        else:
+            dX, dU, s = self._dX.copy(), self._dU.copy(), self._s[:, :self._ns].copy()
+        return self._QPStep(dX, dU, s, st == 0, detail, float(self._kkt[0]), int(self._it[0]))
 
 
 def _factory(form, spec):
