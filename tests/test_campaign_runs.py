@@ -345,3 +345,22 @@ def test_force_discards_a_folder_with_a_link_without_following_it(tmp_path):
                                                                          "runs"]
     assert (keep / "precious.txt").read_text() == "x"           # the link was not followed
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.yaml", "elsewhere", "out"]
+
+
+def test_run_alone_follows_the_output_folder_rule(tmp_path, monkeypatch, capsys):
+    """--run I: refused on a non-empty folder, replaced with --force; without --out the
+    campaign goes to results/<name> and the single run to results/<name>_run<I>."""
+    p = _write(tmp_path, runs=3, slew={"mode": "eigenaxis"})
+    out = tmp_path / "r1"
+    assert main(["campaign", str(p), "--run", "1", "--out", str(out), "-q"]) == 0
+    first = json.loads((out / "result.json").read_text())
+    assert main(["campaign", str(p), "--run", "1", "--out", str(out), "-q"]) == 2
+    assert "--force" in capsys.readouterr().err
+    (out / "result.json").write_text("{}")
+    assert main(["campaign", str(p), "--run", "1", "--out", str(out), "--force", "-q"]) == 0
+    assert json.loads((out / "result.json").read_text())["figures"] == first["figures"]
+    monkeypatch.chdir(tmp_path)
+    assert main(["campaign", str(p), "--run", "2", "-q"]) == 0
+    assert main(["campaign", str(p), "--workers", "1", "-q"]) == 0
+    assert sorted(q.name for q in (tmp_path / "results").iterdir()) == ["sa", "sa_run2"]
+    assert len(list((tmp_path / "results" / "sa" / "runs").glob("run_*.json"))) == 3

@@ -330,18 +330,19 @@ def execute(campaign, out_dir, *, runs: int | None = None, workers: int | None =
     return CampaignResult.collect(campaign, store, n)
 
 
-def reproduce(campaign, index: int, out_dir):
+def reproduce(campaign, index: int, out_dir, *, force: bool = False):
     """Re-create run ``index`` alone into ``out_dir`` (atomically): ``input.yaml`` (the drawn
     file, which the nominal kind's own command runs as is), ``result.json`` and
-    ``history.npz``; returns its :class:`RunRecord`, bit-identical to the campaign's."""
+    ``history.npz``; returns its :class:`RunRecord`, bit-identical to the campaign's.
+    ``out_dir`` follows :mod:`attopt.io`'s rule (absent or empty, or replaced with ``force``)."""
     import yaml
 
     from attopt.campaign.store import RunStore
     from attopt.io import atomic_output_dir, prepare_output_dir
-    prepare_output_dir(out_dir)                      # before the run
+    prepare_output_dir(out_dir, force=force)         # before the run
     draw = campaign.draw(index)
     rec = run_one(prepare(campaign), index)
-    with atomic_output_dir(out_dir) as tmp:
+    with atomic_output_dir(out_dir, force=force) as tmp:
         header = (f"# run {index} of campaign '{campaign.name}' ({campaign.source}), seed "
                   f"{campaign.seed}, spawn_key ({index},)\n")
         (Path(tmp) / "input.yaml").write_text(

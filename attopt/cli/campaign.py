@@ -1,4 +1,4 @@
-"""``attopt campaign FILE --runs N --out DIR [--workers K] [--scheduler ADDRESS]``: a Monte Carlo
+"""``attopt campaign FILE --runs N [--out DIR] [--workers K] [--scheduler ADDRESS]``: a Monte Carlo
 campaign (schema: ``docs/campaign-schema.md``); ``--run I`` re-creates run I alone.
 
 Exit codes: 0 campaign complete and every requirement of the file met; 1 a requirement not met
@@ -14,6 +14,7 @@ import sys
 from attopt.campaign import execute, load_campaign, reproduce
 from attopt.campaign.engine import WorkerLost
 from attopt.errors import SpecError
+from attopt.io import default_output_dir
 
 _HELP_SCHEDULER = ("address of a Dask scheduler (tcp://host:8786); start one with `dask "
                    "scheduler` and workers with `dask worker tcp://host:8786 --nworkers auto "
@@ -36,8 +37,9 @@ def register(sub):
     p = sub.add_parser("campaign", help="Monte Carlo campaign of dispersed slews, estimation or "
                                         "closed-loop scenarios (local cores or a Dask cluster)")
     p.add_argument("file", help="campaign YAML file (see problems/campaign_*.yaml)")
-    p.add_argument("--out", required=True, help="results folder (resumed if it holds the same "
-                                                "campaign)")
+    p.add_argument("--out", help="results folder, resumed if it holds the same campaign "
+                                 "(default: results/<sanitised campaign name>; with --run I: "
+                                 "results/<name>_run<I>)")
     p.add_argument("--runs", help="number of runs (default: 'runs' of the file)")
     p.add_argument("--workers", help="local worker processes (default: the cores available)")
     p.add_argument("--scheduler", help=_HELP_SCHEDULER)
@@ -46,7 +48,8 @@ def register(sub):
     p.add_argument("--retry-failed", action="store_true",
                    help="run the failed runs found in --out again (default: keep them)")
     p.add_argument("--force", action="store_true",
-                   help="discard a results folder holding another campaign")
+                   help="discard a results folder holding another campaign (with --run: "
+                        "replace a non-empty folder atomically)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -71,11 +74,15 @@ def run(args) -> int:
                             "--workers or --scheduler", field="--run")
         index = _positive_int("--run")(args.run)
         campaign = load_campaign(args.file)
-        rec = reproduce(campaign, index, args.out)
+        if args.out is None:
+            args.out = str(default_output_dir(f"{campaign.name}_run{index}"))
+        rec = reproduce(campaign, index, args.out, force=args.force)
         if not getattr(args, "quiet", False) or not rec.ok:
             _print_single(args, rec)
         return 0 if rec.ok else 1
     campaign = load_campaign(args.file)
+    if args.out is None:
+        args.out = str(default_output_dir(campaign.name))
     quiet = bool(getattr(args, "quiet", False))
     try:
         result = execute(campaign, args.out, runs=runs, workers=workers,
