@@ -10,6 +10,9 @@ sensors' ``measure()``:
 * declared domains are checked before any arithmetic: ``positive`` (> 0), ``nonneg`` (>= 0),
   ``nonzero`` (scalars != 0, vectors along the last axis of non-zero length), ``within`` (closed intervals
   ``{name: (lo, hi)}``), else :class:`SpecError` naming the argument;
+* declared shapes (``shapes={"M": "k n", "weights": "n"}``: integers fixed, names bound at
+  their first use and equal everywhere, an argument passed as ``None`` not checked) before any
+  arithmetic, else :class:`DimensionError` naming the argument;
 * numpy's shape errors (broadcasting, indexing) inside become :class:`DimensionError` naming
   the function and the shapes of its array arguments; a singular matrix is a :class:`SpecError`;
 * no Python warning escapes (numpy floating-point warnings are silenced inside), and a
@@ -97,18 +100,42 @@ def _no_nan(x, qual):
         raise NonFiniteError(f"the result of {qual} is NaN")
 
 
+def _check_shapes(qual, shapes, arrays):
+    dims = {}
+    for name, spec in shapes.items():
+        if name not in arrays:
+            continue
+        shape = np.shape(arrays[name])
+        want = spec.split()
+        ok = len(shape) == len(want)
+        for d, w in zip(shape, want) if ok else ():
+            if w.isdigit():
+                ok = d == int(w)
+            else:
+                ok = dims.setdefault(w, d) == d
+            if not ok:
+                break
+        if not ok:
+            bound = ", ".join(f"{k} = {v}" for k, v in dims.items())
+            raise DimensionError(f"{qual}: must have shape ({', '.join(want)}"
+                                 f"{',' if len(want) == 1 else ''})"
+                                 f"{' with ' + bound if bound else ''}, got {shape}", field=name)
+
+
 def checked(fn=None, *, positive=(), nonneg=(), nonzero=(), within=None, allow_inf=(),
-            nonfinite_out=False, skip=()):
+            nonfinite_out=False, skip=(), shapes=None):
     """Decorator applying the contract of the module docstring to ``fn``.
 
     ``positive``, ``nonneg``, ``nonzero``, ``allow_inf``, ``skip``: argument names;
-    ``within``: ``{name: (lo, hi)}``, inclusive. ``skip`` arguments are not checked at all
+    ``within``: ``{name: (lo, hi)}``, inclusive; ``shapes``: ``{name: "k n"}`` (dimension
+    names shared between arguments). ``skip`` arguments are not checked at all
     (e.g. data the function masks itself).
     """
     if fn is None:
         return functools.partial(checked, positive=positive, nonneg=nonneg, nonzero=nonzero,
                                  within=within, allow_inf=allow_inf,
-                                 nonfinite_out=nonfinite_out, skip=skip)
+                                 nonfinite_out=nonfinite_out, skip=skip, shapes=shapes)
+    shapes = dict(shapes or {})
     sig = inspect.signature(fn)
     names = [p.name for p in sig.parameters.values()
              if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
@@ -148,6 +175,8 @@ def checked(fn=None, *, positive=(), nonneg=(), nonzero=(), within=None, allow_i
                     raise NonFiniteArgument(f"{qual}: must be finite, got {v}", field=name)
                 if name in domain:
                     _scalar_domain(v, name)
+                if name in shapes:
+                    arrays[name] = v
                 continue
             a = _numeric(v)
             if a is None:
@@ -173,6 +202,8 @@ def checked(fn=None, *, positive=(), nonneg=(), nonzero=(), within=None, allow_i
                 if np.any((a == 0) if a.ndim == 0 else (np.max(np.abs(a), axis=-1) == 0)):
                     raise SpecError(f"{qual}: must be non-zero" + (" (a direction)" if a.ndim
                                                                    else ""), field=name)
+        if shapes:
+            _check_shapes(qual, shapes, arrays)
         return arrays
 
     @functools.wraps(fn)

@@ -40,13 +40,21 @@ import time
 import numpy as np
 
 from attopt.errors import DimensionError, NonFiniteError, SpecError
-from attopt.mpc.allocation.geometry import (facet_normals, lp_scale, ray_scale, support,
-                                            weighted_pinv)
+# the unchecked versions on the hot path (arguments validated once here); the public checked
+# weighted_pinv is re-exported
+from attopt.mpc.allocation.geometry import _facet_normals as facet_normals
+from attopt.mpc.allocation.geometry import _lp_scale as lp_scale
+from attopt.mpc.allocation.geometry import _ray_scale as ray_scale
+from attopt.mpc.allocation.geometry import _support as support
+from attopt.mpc.allocation.geometry import _weighted_pinv
+from attopt.mpc.allocation.geometry import weighted_pinv
 from attopt.mpc.allocation.qp import DEFAULT_BACKEND, INF, make_backend
-from attopt.mpc.allocation.result import (AllocationResult, AllocationStatus, Saturation,
-                                          vector_norm)
-from attopt.mpc.allocation.shortcuts import (NominalShortcuts, active_set, facet_vertex,
-                                             refine_least_squares)
+from attopt.mpc.allocation.result import AllocationResult, AllocationStatus, Saturation
+from attopt.mpc.allocation.result import _vector_norm as vector_norm
+from attopt.mpc.allocation.shortcuts import NominalShortcuts
+from attopt.mpc.allocation.shortcuts import _active_set as active_set
+from attopt.mpc.allocation.shortcuts import _facet_vertex as facet_vertex
+from attopt.mpc.allocation.shortcuts import _refine_least_squares as refine_least_squares
 
 __all__ = ["AllocationResult", "AllocationStatus", "QPAllocator", "Saturation", "weighted_pinv"]
 
@@ -215,7 +223,7 @@ class QPAllocator:
         M = self.M if M is None else np.asarray(M, dtype=float)
         lo, hi = self._check_bounds(lower, upper)
         Tn, tsc = _normalise(np.asarray(target, dtype=float))
-        P = self._pinv if M is self.M and self._pinv is not None else weighted_pinv(
+        P = self._pinv if M is self.M and self._pinv is not None else _weighted_pinv(
             M, self.weights)
         return np.clip((P @ Tn) * tsc, lo, hi)
 
@@ -312,7 +320,7 @@ class QPAllocator:
         if feasible:
             if not self._has_linear:
                 if self._pinv is None:
-                    self._pinv = weighted_pinv(M, W)
+                    self._pinv = _weighted_pinv(M, W)
                 u = self._pinv @ Te
                 if np.all(u >= lo) and np.all(u <= hi):
                     return u, "pseudo-inverse inside limits"

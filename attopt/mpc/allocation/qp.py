@@ -66,6 +66,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from attopt.errors import SpecError
+from attopt.validate import checked
 
 __all__ = ["QPOutcome", "DaqpBackend", "QpsolversBackend", "make_backend", "available_backends",
            "DEFAULT_BACKEND", "INF"]
@@ -165,6 +166,7 @@ class QpsolversBackend:
         return QPOutcome(self._x0.copy(), True, max(it, 1), f"{self.name} optimal")
 
 
+@checked
 def available_backends() -> tuple[str, ...]:
     """Backend names usable here: ``"daqp"`` (if installed) and ``"qpsolvers:<name>"`` for each
     solver in ``qpsolvers.available_solvers``."""
@@ -182,9 +184,13 @@ def available_backends() -> tuple[str, ...]:
     return tuple(names)
 
 
+@checked(positive=("eps", "max_iter"))
 def make_backend(name: str, *, eps: float = 1e-3, max_iter: int = 400):
     """Backend object for ``name`` (see :func:`available_backends`); :class:`SpecError` naming
-    ``backend`` if unknown or not installed."""
+    ``backend`` if unknown or not installed. ``eps`` (> 0, dimensionless): tolerance of
+    iterative backends; ``max_iter``: positive integer iteration cap."""
+    if int(max_iter) != max_iter:
+        raise SpecError(f"max_iter must be an integer, got {max_iter}", field="max_iter")
     avail = available_backends()
     if not isinstance(name, str) or name not in avail:
         raise SpecError(f"unknown or unavailable QP backend {name!r}; available here: "

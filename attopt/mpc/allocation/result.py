@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from attopt.validate import checked
+
 __all__ = ["AllocationResult", "AllocationStatus", "Saturation", "vector_norm"]
 
 
@@ -50,7 +52,15 @@ class AllocationStatus(enum.StrEnum):
         return self in (AllocationStatus.SCALED, AllocationStatus.LEAST_ERROR)
 
 
+@checked(nonfinite_out="inf", shapes={"v": "n"})
 def vector_norm(v) -> float:
+    """2-norm of a short vector ``v`` (n,), in the units of ``v``: :func:`_vector_norm` with
+    checked arguments (``inf`` only when the norm of finite components exceeds the float
+    range)."""
+    return _vector_norm(np.asarray(v, dtype=float))
+
+
+def _vector_norm(v) -> float:
     """2-norm of a short vector without intermediate overflow or underflow (any finite input
     gives the exact norm up to rounding; ``inf`` only when the norm itself exceeds the float
     range)."""
@@ -113,4 +123,4 @@ class AllocationResult:
             return 0.0
         a, t = a / ma, t / mt  # pre-scaled: no overflow for huge commands
         # atan2 of |a x t| and a . t: accurate down to tiny angles (arccos is not, near 0)
-        return float(math.atan2(vector_norm(np.cross(a, t)), float(a @ t)))
+        return float(math.atan2(_vector_norm(np.cross(a, t)), float(a @ t)))

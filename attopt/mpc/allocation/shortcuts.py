@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from attopt.mpc.allocation.geometry import weighted_pinv
+from attopt.errors import SpecError
+from attopt.mpc.allocation.geometry import _weighted_pinv
+from attopt.validate import checked
 
 __all__ = ["active_set", "facet_vertex", "refine_least_squares", "NominalShortcuts"]
 
@@ -38,7 +40,34 @@ def _solve_or_none(G, rhs):
         return None
 
 
+def _box(lo, hi, contain_zero=True):
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    if np.any(lo > hi):
+        raise SpecError("lower limits must not exceed the upper ones", field="lo")
+    if contain_zero and (np.any(lo > 0) or np.any(hi < 0)):
+        raise SpecError("limits must contain zero (lo <= 0 <= hi)", field="lo")
+
+
+_SHAPES = {"M": "k n", "W": "n", "c": "n", "T": "k", "target": "k", "c_facet": "k", "u": "n",
+           "lo": "n", "hi": "n"}
+
+
+@checked(positive=("W", "range_", "max_iter"), nonneg=("c",), allow_inf=("lo", "hi"),
+         shapes=_SHAPES)
 def active_set(M, W, c, T, lo, hi, range_, max_iter=None):
+    """Checked :func:`_active_set`: ``M`` (k, n), effort weights ``W > 0`` and ``c >= 0`` (n),
+    target ``T`` (k, units of ``M u``, frame of ``M u``), limits ``lo <= 0 <= hi`` (n,
+    actuator units, infinite allowed), ``range_ > 0`` (units of ``T``), ``max_iter`` a positive
+    integer or None. Returns ``u`` (n) or None."""
+    _box(lo, hi)
+    if max_iter is not None and int(max_iter) != max_iter:
+        raise SpecError(f"active_set: max_iter must be an integer, got {max_iter}",
+                        field="max_iter")
+    a = [np.asarray(x, dtype=float) for x in (M, W, c, T, lo, hi)]
+    return _active_set(*a, float(range_), None if max_iter is None else int(max_iter))
+
+
+def _active_set(M, W, c, T, lo, hi, range_, max_iter=None):
     """Exact minimum-effort solution of ``M u = T`` within ``[lo, hi]`` (effort
     ``1/2 u^T diag(W) u + c^T u``) by a small primal active-set iteration; the answer when the
     KKT conditions are verified, else None. ``range_``: size of the attainable set (units of T),
@@ -81,7 +110,19 @@ def active_set(M, W, c, T, lo, hi, range_, max_iter=None):
     return None
 
 
+@checked(allow_inf=("lo", "hi"), shapes=_SHAPES)
 def facet_vertex(M, c_facet, target, lo, hi):
+    """Checked :func:`_facet_vertex`: ``M`` (k, n), facet normal ``c_facet`` (k, non-zero, frame
+    of ``M u``), ``target`` (k, units of ``M u``), limits ``lo <= 0 <= hi`` (n, actuator units,
+    infinite allowed)."""
+    _box(lo, hi)
+    if not np.any(np.asarray(c_facet, dtype=float) @ np.asarray(M, dtype=float)):
+        raise SpecError("facet_vertex: c_facet is orthogonal to every column of M (no facet)",
+                        field="c_facet")
+    return _facet_vertex(*(np.asarray(x, dtype=float) for x in (M, c_facet, target, lo, hi)))
+
+
+def _facet_vertex(M, c_facet, target, lo, hi):
     """The unique minimum-effort ``u`` with ``M u = target`` on the facet with normal
     ``c_facet`` (every generator with ``c.m_i != 0`` at its limit, the ``k - 1`` others solved
     for). Returns ``(u, "facet vertex")``; ``"degenerate"`` when the facet does not determine
@@ -109,7 +150,19 @@ def facet_vertex(M, c_facet, target, lo, hi):
     return u, "facet vertex"
 
 
+@checked(allow_inf=("lo", "hi"), shapes=_SHAPES)
 def refine_least_squares(M, u, T, lo, hi):
+    """Checked :func:`_refine_least_squares`: ``M`` (k, n), a bounded answer ``u`` within
+    ``lo <= hi`` (n, actuator units, infinite limits allowed), target ``T`` (k, units of
+    ``M u``). Returns the polished ``u`` (n)."""
+    _box(lo, hi, contain_zero=False)
+    a = [np.asarray(x, dtype=float) for x in (M, u, T, lo, hi)]
+    if np.any(a[1] < a[3]) or np.any(a[1] > a[4]):
+        raise SpecError("refine_least_squares: u must be within [lo, hi]", field="u")
+    return _refine_least_squares(*a)
+
+
+def _refine_least_squares(M, u, T, lo, hi):
     """Polish a bounded least-squares answer ``u`` of ``min |M u - T|``: with the limits it
     touches held fixed, solve the free part exactly and keep it if the optimality conditions
     hold and it is no worse (else return ``u``)."""
@@ -147,7 +200,7 @@ class NominalShortcuts:
         self.k = M.shape[0]
         self.lower, self.upper = lower, upper
         self.C, self.h = C, h.tolist()
-        self.pinv = weighted_pinv(M, weights)
+        self.pinv = _weighted_pinv(M, weights)
         self.has_linear = bool(np.any(linear > 0))
         k = self.k
         per_facet = []
