@@ -147,3 +147,31 @@ def test_float_build_b2_loop_within_stated_tolerance(b2):
     assert np.max(np.abs(U[1] - U[0])) <= 1e-5
     assert fl.n_fallbacks == 0
     assert 2 * np.degrees(np.arccos(min(1.0, abs(X[1, -1, :4] @ b2_target())))) < 1e-3
+
+
+def test_rate_limit_and_keep_out_rows_c_backend_equal_python(b2):
+    """The condensing's general paths: a body-rate limit (node rows on omega, whose G rows are
+    closed under A only by all 11 states) and a keep-out cone (soft rows, slack variables in the
+    QP). 40 steps of B2 with both: backend='c' equals the Python NMPC (DAQP) to 1e-9, and the
+    rate limit binds (so the rows are not idle)."""
+    import dataclasses
+
+    import attopt.codegen.nmpc_backend  # noqa: F401  (registers backend "c")
+    from attopt.codegen.nmpc_c import nmpc_sources
+    from attopt.mpc.nmpc import KeepOutCone
+    plant, truth = b2
+    wmax = 0.03
+    cone = KeepOutCone([0.0, 0.0, 1.0], [0.0, 1.0, 0.0], np.deg2rad(20.0), name="side")
+    spec = dataclasses.replace(b2_spec(), max_rate_rad_s=wmax, keep_out=(cone,))
+    ref = AttitudeReference(b2_target())
+    py = NMPC(plant, spec, ref)
+    cb = NMPC(plant, spec, ref, backend="c")
+    hdr = nmpc_sources(py.formulation, spec=spec)["nmpc_problem.h"]
+    assert "#define NMPC_NGS 11" in hdr and "#define NMPC_NS 1" in hdr
+    x0 = np.r_[0, 0, 0, 1.0, np.zeros(7)]
+    U, X = _loop([lambda t, x: py.step(t, x).u, lambda t, x: cb.step(t, x).u], truth, 40, x0)
+    d = np.abs(U[1] - U[0])
+    assert d.max() <= 1e-9, (d.max(), np.unravel_index(d.argmax(), d.shape))
+    assert np.max(np.abs(X[1] - X[0])) <= 1e-9
+    assert py.n_fallbacks == cb.n_fallbacks == 0
+    assert np.max(np.abs(X[0, :, 4:7])) == pytest.approx(wmax, rel=0.05)
