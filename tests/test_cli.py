@@ -117,6 +117,15 @@ def test_check_dispatch_by_content(tmp_path, capsys):
     assert "--kind" in capsys.readouterr().err
 
 
+def test_check_describes_a_campaign(capsys):
+    f = PROBLEMS / "campaign_b1b_open_loop.yaml"
+    doc = yaml.safe_load(f.read_text())
+    assert main(["check", str(f)]) == 0
+    out = capsys.readouterr().out
+    assert f"{doc['runs']} runs, seed {doc['seed']}" in out and doc["nominal"] in out
+    assert all(path in out for path in doc["dispersions"])
+
+
 def test_check_registry_is_extensible(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr("attopt.cli.check.FILE_KINDS", list(FILE_KINDS))
     register_file_kind(FileKind("toy", "toy file", ("toy_key", "sensors"),

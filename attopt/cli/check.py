@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from attopt.errors import SpecError
 
 __all__ = ["FileKind", "FILE_KINDS", "register_file_kind", "detect_kind", "check_file",
-           "describe_problem", "describe_scenario", "load_nmpc"]
+           "describe_problem", "describe_scenario", "describe_campaign", "load_nmpc"]
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ FILE_KINDS = [
              "attopt.scenario.loader:load_any_scenario", "attopt.cli.check:describe_scenario"),
     FileKind("campaign", "Monte Carlo campaign",
              ("nominal", "kind", "runs", "overrides", "dispersions", "requirements"),
-             "attopt.campaign.spec:load_campaign"),
+             "attopt.campaign.spec:load_campaign", "attopt.cli.check:describe_campaign"),
     FileKind("nmpc", "NMPC controller",
              ("horizon", "weights", "soft_constraints", "fallback"),
              "attopt.cli.check:load_nmpc"),
@@ -101,6 +101,16 @@ def describe_problem(problem) -> str:
     return (f"slew problem '{problem.name}', {problem.objective.kind.value}, {len(problem.actuators)} "
             f"actuator set(s), {len(problem.cones)} cone(s), {problem.solver.method.value} "
             f"with {problem.solver.intervals} intervals")
+
+
+def describe_campaign(c) -> str:
+    """One line on a :class:`~attopt.campaign.spec.Campaign`."""
+    from pathlib import Path
+    kind = f"{c.kind}/{c.slew_mode}" if c.kind == "slew" else c.kind
+    return (f"Monte Carlo campaign '{c.name}' ({kind}) of {Path(c.nominal_source).name}, "
+            f"{c.runs} runs, seed {c.seed}, {len(c.dispersions)} dispersion(s): "
+            f"{', '.join(d.path for d in c.dispersions) or 'none'}; "
+            f"{len(c.requirements)} requirement(s)")
 
 
 def describe_scenario(sc) -> str:
