@@ -145,16 +145,21 @@ def test_perfect_knowledge_slew_reaches_and_holds_the_target(pd, tmp_path):
     assert {"t_s", "q_BN_w", "omega_B_x_rad_s", "h_w_4_Nms", "u_tau_w_1_Nm"} <= set(head)
 
 
-@pytest.mark.parametrize("allocator", ["qp", "pinv"])
+@pytest.mark.parametrize("allocator", ["qp", "pinv", "qp_failure"])
 def test_fast_path_equals_the_python_loop(pd, allocator):
     # a saturated slew (the QP allocator's answer is not the pseudo-inverse: those periods
     # must go through Python) with wheels near their momentum limit, gravity gradient acting
     # (time-dependent plant); the fast path must reproduce the Python loop period by period
     from attopt.simulation.build import make_loop
+    failure = allocator == "qp_failure"
+    allocator = allocator.removesuffix("_failure")
     d = variant(pd, duration_s=120, controller__allocator=allocator,
                 environment={"gravity_gradient": True},
                 actuators__0__max_momentum_Nms=0.35, output__record_rate_hz=10,
                 output__settle_s=60)
+    if failure:         # the fast path stops at the failure; Python flies the rest
+        d["faults"] = [{"type": "actuator_failure", "actuator": "reaction_wheels", "index": 2,
+                        "time_s": 30.05, "detection_delay_s": 0.5}]
     sc = any_scenario_from_dict(d, "fast.yaml")
     fast = simulate(sc)
     loop = make_loop(sc)
@@ -162,7 +167,10 @@ def test_fast_path_equals_the_python_loop(pd, allocator):
     slow = loop.run(sc.duration_s)
     fp = fast.counters["fast_path"]
     assert fp["used"] and slow.counters["fast_path"]["periods"] == 0
-    assert fp["periods"] > 0.8 * fast.counters["loop_periods"]
+    if failure:         # compiled only before the failure (the slew saturates until ~15 s)
+        assert 100 < fp["periods"] <= 300 and fast.faults == slow.faults
+    else:
+        assert fp["periods"] > 0.8 * fast.counters["loop_periods"]
     if allocator == "qp":
         assert fp["rejected"] > 0 and slow.counters["allocation_saturated"] > 0
     assert slow.counters["hardware_saturated_periods"]["wheels"] > 0 or allocator == "qp"

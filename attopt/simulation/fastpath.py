@@ -113,20 +113,22 @@ class FastPDPath:
         q, w, h = x[xl["q_BN"]], x[xl["omega_B"]], x[xl["h_w"]]
         sigma = mrp_error_expr(ctrl.guidance.q_RN, q)
         T = -(ctrl.K * sigma + ctrl.P * w + ca.DM(ctrl.L))
-        A = np.asarray(spec.axes_B, dtype=float)
+        # the allocator's model of the wheels (its axes and limits) and the hardware's (truth)
+        aspec = allocation.current
+        A = np.asarray(aspec.axes_B, dtype=float)
         u = -ca.DM(np.linalg.pinv(A)) @ T
-        tmax = ca.DM(spec.max_torque_Nm)
         lo, hi = wheel_torque_bounds_expr(spec, h, w)
         hmax = ca.DM(spec.max_momentum_Nms)
         if allocation.kind == "wheels":
             # the QP allocator's limits (WheelAllocator.limits): torque-speed line and the
             # momentum limit over its step; accepted when the pseudo-inverse is inside them
-            alo, ahi = lo, hi
+            alo, ahi = wheel_torque_bounds_expr(aspec, h, w)
             if allocation.alloc.dt_s is not None:
                 dta = allocation.alloc.dt_s
-                ahi = ca.fmin(ahi, ca.fmax((hmax - h) / dta, 0))
-                alo = ca.fmax(alo, ca.fmin((-hmax - h) / dta, 0))
-            m = 1e-9 * tmax
+                ahm = ca.DM(aspec.max_momentum_Nms)
+                ahi = ca.fmin(ahi, ca.fmax((ahm - h) / dta, 0))
+                alo = ca.fmax(alo, ca.fmin((-ahm - h) / dta, 0))
+            m = 1e-9 * ca.DM(aspec.max_torque_Nm)
             ok = ca.mmin(ca.vertcat(u - alo - m, ahi - m - u)) > 0
             ok = ca.logic_or(ok, ca.norm_inf(T) == 0)
         else:
