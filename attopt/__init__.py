@@ -74,6 +74,8 @@ _EXPORTS = {
     "BodyTorqueSpec": "attopt.actuators.body_torque:BodyTorqueSpec",
     "WheelArraySpec": "attopt.actuators.wheels:WheelArraySpec",
     "CMGArraySpec": "attopt.actuators.cmg:CMGArraySpec",
+    "ThrusterArraySpec": "attopt.actuators.thrusters:ThrusterArraySpec",
+    "MagnetorquerArraySpec": "attopt.actuators.magnetorquers:MagnetorquerArraySpec",
     "Solution": "attopt.mpc.slew.solution:Solution",
     "Verification": "attopt.mpc.slew.verify:Verification",
     "Scenario": "attopt.scenario.loader:Scenario",

@@ -129,3 +129,14 @@ def test_unit_rule_can_fail():
     assert not _UNIT_TEXT.search("A run's limit, scaled by the gain.")
     for ok in ("limit (N m)", "period in s", "rate [rad/s]", "time (s)", "dimensionless"):
         assert _UNIT_TEXT.search(ok), ok
+
+
+def test_every_actuator_spec_is_in_the_flat_api():
+    """A problem built in code needs one import: every actuator spec class is attopt.<Name>,
+    and all of them follow the one naming rule <Kind>Spec / <Kind>ArraySpec."""
+    specs = {name for mod in MODULES if mod.__name__.startswith("attopt.actuators.")
+             for name, obj in _public(mod)
+             if inspect.isclass(obj) and name.endswith("Spec") and obj.__name__ == name}
+    # (old names kept as aliases, e.g. ThrusterSetSpec = ThrusterArraySpec, are not counted)
+    assert {"WheelArraySpec", "ThrusterArraySpec", "MagnetorquerArraySpec"} <= specs
+    assert specs <= set(attopt.__all__), specs - set(attopt.__all__)
