@@ -77,6 +77,8 @@ def main(argv=None):
               f"{sol.verification.integration_defect:8.1e} "
               f"{'-' if disc is None else f'{disc:.1e}':>8s} {ref:>27s}  "
               f"{sol.objective:.7g} {sol.summary().get('objective_unit', '')}", flush=True)
+    print(f"load average at the end {', '.join(f'{x:.1f}' for x in os.getloadavg())} (wall "
+          "times on a shared machine are inflated by the load; cpu med is the better proxy)")
     return 0
 
 
