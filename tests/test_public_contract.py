@@ -1,5 +1,6 @@
 """The measure() contract for every public function of attopt.sensors, attopt.environment,
-attopt.actuators and attopt.estimation (issue 13, item 6).
+attopt.actuators, attopt.estimation (Wahba included) and attopt.mpc.allocation (issue 13,
+item 6).
 
 Each public function (and the public methods listed below) has one valid example call here. The
 meta-test derives hostile calls from it -- every numeric argument in turn replaced by NaN, by
@@ -9,7 +10,11 @@ the call raises an :class:`attopt.errors.AttoptError` (``SpecError`` / ``Dimensi
 never silent NaN. Out-of-domain calls listed per function must be refused. A new public function
 without an entry fails :func:`test_every_public_function_is_covered`.
 
-Out of scope here: attopt.estimation.wahba (owned by the Wahba work, tested there).
+``inf_ok``: argument slots where ``inf`` is a documented input ("no limit"); the Inf variant
+there may return ``inf`` (never NaN).
+``flagged_ok``: the batch Wahba entry points with ``on_invalid="flag"`` announce a defective
+problem in the result (``valid`` False, ``flags`` set) instead of raising: NaN/Inf variants may
+return, but then every problem with a NaN field must be flagged invalid.
 """
 from __future__ import annotations
 
@@ -25,17 +30,21 @@ import pytest
 import attopt.actuators
 import attopt.environment
 import attopt.estimation
+import attopt.mpc.allocation
 import attopt.sensors
 from attopt.errors import AttoptError
 from attopt.sensors.base import Measurement
 
 from attopt.actuators import cmg, magnetorquers as mtq, thrusters as thr, wheels
 from attopt.environment import earth, magnetic_field as mf, orbit as orb, snapshot, stars, sun
-from attopt.estimation import analytic, geometric, mekf, synthetic
+from attopt.estimation import analytic, geometric, mekf, synthetic, wahba
+from attopt.mpc.allocation import (CMGAllocator, MagneticAllocator, QPAllocator,
+                                   ThrusterAllocator, WheelAllocator)
+from attopt.mpc.allocation import geometry as ageo, qp as aqp, result as ares, shortcuts as ashort
 from attopt.sensors import (base, gps_attitude as gps, gyro, horizon, sampling, spin_sun_sensor as ssun,
                             star_id, star_tracker as stt, sun_sensors as suns)
 
-SKIP_MODULES = {"attopt.estimation.wahba", "attopt.actuators.body_torque"}
+SKIP_MODULES = {"attopt.actuators.body_torque"}
 rng = np.random.default_rng
 
 
@@ -46,8 +55,9 @@ class C:
     its status), so NaN/Inf variants need not raise."""
 
     def __init__(self, fn, *args, bad=(), nonfinite_ok=False, fixed=(), missing_ok=False,
-                 **kwargs):
+                 flagged_ok=False, inf_ok=(), **kwargs):
         self.fn, self.args, self.kwargs, self.missing_ok = fn, args, kwargs, missing_ok
+        self.flagged_ok, self.inf_ok = flagged_ok, set(inf_ok)
         self.bad, self.nonfinite_ok, self.fixed = bad, nonfinite_ok, set(fixed)
 
     @property
@@ -85,6 +95,29 @@ H_NORMALS = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.6, 0
 SUN_N = np.array([1.0, 0.0, 0.0])
 IC1 = geometric.cone_intersection([1, 0, 0], 1.0, [0, 1, 0], 1.2)
 IC2 = geometric.cone_intersection([1, 0, 0], 1.01, [0, 1, 0], 1.19)
+
+
+# Wahba: two problems of three unit-vector pairs (b = A r, A a rotation about z)
+_A = np.array([[np.cos(0.3), -np.sin(0.3), 0.0], [np.sin(0.3), np.cos(0.3), 0.0], [0, 0, 1.0]])
+WR = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]], [[1.0, 0, 0], [0, 0.6, 0.8], [0, 1.0, 0]]])
+WB = WR @ _A.T
+WW = np.array([[1.0, 2.0, 0.5], [1.0, 1.0, 1.0]])
+WQ = wahba.solve_wahba(WB, WR, WW).q_BN
+WBM = wahba.attitude_profile_matrix(WB, WR, WW)
+
+# allocation: the notes' pyramid (wheels), the CMG pyramid, coils + wheels, 12 thrusters
+PYR_M = -RW.axes_B
+PYR_LO, PYR_HI = np.full(4, -0.1), np.full(4, 0.1)
+PYR_C = ageo.facet_normals(PYR_M)
+PYR_H = ageo.support(PYR_C, PYR_M, PYR_LO, PYR_HI)
+QPA = QPAllocator(PYR_M, PYR_LO, PYR_HI)
+WA = WheelAllocator(RW, dt_s=0.1)
+CA = CMGAllocator(CMG)
+MA = MagneticAllocator(MTQ, RW)
+TA = ThrusterAllocator(THR)
+TA6 = ThrusterAllocator(THR, include_force=True)
+T3 = np.array([0.05, -0.02, 0.03])
+B_FIELD = np.array([1e-5, 2e-5, 3e-5])
 
 
 def _mekf():
@@ -304,13 +337,84 @@ CASES = [
                                                    {})]),
 ]
 
+CASES += [
+    # ---------------------------------------------------------------------- Wahba
+    C(wahba.solve_wahba, WB, WR, WW,
+      bad=[((WB, WR, WW), {"method": "nope"}), ((WB, WR, -WW), {}), ((WB[:, :1], WR[:, :1]), {}),
+           ((WB, WR, WW), {"unit_tol": -1.0}), ((WB, WR, WW), {"min_angle_rad": 4.0}),
+           ((WB, WR[:1]), {}), ((WB, WR, WW[:, :2]), {}), ((WB * 2, WR, WW), {})]),
+    C(wahba.solve_wahba, WB, WR, WW, on_invalid="flag", flagged_ok=True,
+      bad=[((WB, WR, WW), {"on_invalid": "flag", "unit_tol": np.nan}),
+           ((WB, WR[:1]), {"on_invalid": "flag"})]),
+    *[C(getattr(wahba, m), WB, WR, WW, bad=[((WB, WR, WW[:, :2]), {}),
+                                            ((WB, WR, WW), {"min_angle_rad": np.nan})])
+      for m in ("wahba_svd", "q_method", "quest", "quest_gibbs", "triad", "triad_symmetric",
+                "algebraic")],
+    C(wahba.attitude_profile_matrix, WB, WR, WW,
+      bad=[((WB, WR, -WW), {}), ((WB, WR[:1], WW), {}), ((WB, WR, WW[:, :2]), {}),
+           ((WB[..., :2], WR[..., :2], WW), {})]),
+    C(wahba.davenport_matrix, WBM, bad=[((WBM[:, :2],), {}), ((np.ones(3),), {})]),
+    C(wahba.wahba_covariance, WB, WW,
+      bad=[((WB, -WW), {}), ((WB, WW[:, :2]), {}), ((WB, WW), {"on_invalid": "x"}),
+           ((WB * np.nan, WW), {})]),
+    C(wahba.wahba_loss, WQ, WB, WR, WW,
+      bad=[((np.zeros((2, 4)), WB, WR, WW), {}), ((WQ[:1], WB, WR, WW), {}),
+           ((WQ, WB, WR, -WW), {}), ((WQ, WB, WR[:1], WW), {})]),
+    # ---------------------------------------------------------------------- allocation
+    C(ageo.weighted_pinv, PYR_M, np.ones(4),
+      bad=[((PYR_M, -np.ones(4)), {}), ((PYR_M, np.zeros(4)), {}), ((PYR_M, np.ones(1)), {}),
+           ((PYR_M[0],), {})]),
+    C(ageo.facet_normals, PYR_M, bad=[((PYR_M[:1],), {}), ((PYR_M[0],), {}),
+                                      ((PYR_M, (np.array([0]), np.array([7]))), {})]),
+    C(ageo.support, PYR_C, PYR_M, PYR_LO, PYR_HI, inf_ok=(2, 3),
+      bad=[((PYR_C, PYR_M, PYR_HI, PYR_LO), {}), ((PYR_C[:, :2], PYR_M, PYR_LO, PYR_HI), {}),
+           ((PYR_C, PYR_M, PYR_LO[:3], PYR_HI), {})]),
+    C(ageo.ray_scale, PYR_C, PYR_H, T3, inf_ok=(1,),
+      bad=[((PYR_C, PYR_H[:-1], T3), {}), ((PYR_C, PYR_H, T3[:2]), {})]),
+    C(ageo.lp_scale, T3, PYR_M, PYR_LO, PYR_HI, inf_ok=(2, 3),
+      bad=[((T3, PYR_M, PYR_LO, PYR_HI, -1.0), {}), ((T3, PYR_M, -PYR_LO, PYR_HI), {}),
+           ((T3[:2], PYR_M, PYR_LO, PYR_HI), {})]),
+    C(ashort.active_set, PYR_M, np.ones(4), np.zeros(4), T3, PYR_LO, PYR_HI, 0.2, inf_ok=(4, 5),
+      bad=[((PYR_M, -np.ones(4), np.zeros(4), T3, PYR_LO, PYR_HI, 0.2), {}),
+           ((PYR_M, np.ones(4), -np.ones(4), T3, PYR_LO, PYR_HI, 0.2), {}),
+           ((PYR_M, np.ones(4), np.zeros(4), T3, PYR_LO, PYR_HI, 0.0), {}),
+           ((PYR_M, np.ones(4), np.zeros(4), T3, PYR_LO, PYR_HI, 0.2, 0), {}),
+           ((PYR_M, np.ones(3), np.zeros(4), T3, PYR_LO, PYR_HI, 0.2), {})]),
+    C(ashort.facet_vertex, PYR_M, PYR_C[0], PYR_H[0] * PYR_C[0], PYR_LO, PYR_HI, inf_ok=(3, 4),
+      bad=[((PYR_M, np.zeros(3), T3, PYR_LO, PYR_HI), {}),
+           ((PYR_M, PYR_C[0], T3, PYR_HI, PYR_LO), {})]),
+    C(ashort.refine_least_squares, PYR_M, np.full(4, 0.1), T3 * 10, PYR_LO, PYR_HI, inf_ok=(3, 4),
+      bad=[((PYR_M, np.full(4, 0.5), T3, PYR_LO, PYR_HI), {}),
+           ((PYR_M, np.full(3, 0.1), T3, PYR_LO, PYR_HI), {})]),
+    C(ares.vector_norm, np.array([3.0, 4.0]), bad=[((np.ones((2, 2)),), {})]),
+    C(aqp.available_backends),
+    C(aqp.make_backend, "daqp", fixed=[0],
+      bad=[(("daqp",), {"eps": 0.0}), (("daqp",), {"max_iter": 0}), (("nope",), {}),
+           (("daqp",), {"max_iter": 1.5})]),
+    # the allocators' public methods (inline checks: allocate() is the timed hot path)
+    C(QPA.allocate, T3, bad=[((T3[:2],), {}), ((T3,), {"lower": PYR_LO[:3]}),
+                             ((T3,), {"M": PYR_M[:, :3]})]),
+    C(QPA.max_scale, T3, bad=[((T3[:2],), {})]),
+    C(QPA.pinv_clipped, T3, bad=[((T3[:2],), {}), ((T3,), {"lower": PYR_LO[:3]})]),
+    C(WA.allocate, T3, np.zeros(4), np.zeros(3), bad=[((T3[:2],), {})]),
+    C(WA.limits, np.zeros(4), np.zeros(3)),
+    C(WA.pinv_clipped, T3, np.zeros(4), np.zeros(3)),
+    C(CA.allocate, T3, np.full(4, 0.3), bad=[((T3, np.full(3, 0.3)), {})]),
+    C(MA.allocate, T3 * 1e-3, B_FIELD, bad=[((T3, B_FIELD[:2]), {})]),
+    C(lambda r: MA.split(r), MA.allocate(T3 * 1e-3, B_FIELD)),
+    C(TA.allocate, T3, bad=[((T3, T3), {}), ((T3[:2],), {})]),
+    C(TA6.allocate, T3, np.array([0.1, 0.0, 0.0]), bad=[((T3, T3[:2]), {})]),
+    C(TA.propellant_rate, TA.allocate(T3)),
+]
+
 # public functions deliberately without an entry (and why)
 EXEMPT = {}
 
 
 def _public_functions():
     out = {}
-    for pkg in (attopt.sensors, attopt.environment, attopt.actuators, attopt.estimation):
+    for pkg in (attopt.sensors, attopt.environment, attopt.actuators, attopt.estimation,
+                attopt.mpc.allocation):
         for m in pkgutil.iter_modules(pkg.__path__):
             name = f"{pkg.__name__}.{m.name}"
             if m.name.startswith("_") or name in SKIP_MODULES:
@@ -351,6 +455,14 @@ def _finite(x, path="result"):
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
         for f in dataclasses.fields(x):
             _finite(getattr(x, f.name), f"{path}.{f.name}")
+
+
+def _no_nan(x, label, failures):
+    if isinstance(x, (tuple, list)):
+        for v in x:
+            _no_nan(v, label, failures)
+    elif isinstance(x, (np.ndarray, float, np.floating)) and np.any(np.isnan(x)):
+        failures.append(f"{label}: NaN result")
 
 
 def _is_numeric(v):
@@ -408,6 +520,16 @@ def test_hostile_arguments_are_refused_or_give_finite_results(case):
             continue
         except Exception as exc:  # noqa: BLE001 - the point of the test
             failures.append(f"{label}: {type(exc).__name__}: {str(exc)[:120]}")
+            continue
+        if label.startswith("inf@") and label[4:] in {str(k) for k in case.inf_ok}:
+            _no_nan(out, label, failures)
+            continue
+        if label.startswith(("nan", "inf")) and case.flagged_ok:
+            nan_q = np.isnan(np.atleast_2d(out.q_BN)).any(-1)
+            if np.any(nan_q & np.atleast_1d(out.valid)):
+                failures.append(f"{label}: NaN attitude marked valid")
+            elif np.all(np.atleast_1d(out.valid)):
+                failures.append(f"{label}: accepted and flagged valid")
             continue
         if label.startswith(("nan", "inf")) and case.missing_ok:
             assert getattr(getattr(out, "status", None), "name", "") == "MISSING", out

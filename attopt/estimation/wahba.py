@@ -51,7 +51,10 @@ first one and its reason; with ``on_invalid="flag"`` the solution carries ``vali
 NaN quaternion for those problems (never a plausible but wrong attitude) and never raises for a
 per-problem defect, whatever the method: flagged problems are replaced by a harmless dummy
 before any solver sees them. Shapes that cannot be interpreted raise :class:`DimensionError` in
-both modes. Only the weights' ratios matter: they are divided by their per-problem maximum
+both modes. The scalar options (``unit_tol >= 0``, ``min_angle_rad`` in ``[0, pi)``) are checked
+by :func:`attopt.validate.checked` (``SpecError`` naming the option, also for NaN); the arrays
+are left to the per-problem policy above, so a batch is never refused for one bad problem in
+``"flag"`` mode. Only the weights' ratios matter: they are divided by their per-problem maximum
 first, so weights up to the float maximum (whose sum overflows) or subnormal ones are exact.
 
 Batches are processed in chunks of :data:`CHUNK` problems (temporaries stay in the CPU cache);
@@ -74,7 +77,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from attopt.dynamics.quaternion import dcm_to_quat, quat_positive
-from attopt.errors import DimensionError, SpecError
+from attopt.errors import DimensionError, NonFiniteError, SpecError
+from attopt.validate import NonFiniteArgument, checked
 
 __all__ = [
     "WahbaFlag", "WahbaSolution", "METHODS", "solve_wahba", "wahba_svd", "q_method", "quest",
@@ -369,23 +373,42 @@ def _loss(q, b, r, a):
 
 # ----------------------------------------------------------------------------- building blocks
 
+@checked(nonneg=("weights",))
 def attitude_profile_matrix(b_B, r_N, weights):
-    """``B = sum_i a_i b_i r_i^T``; shapes (batch, n, 3), (batch, n, 3), (batch, n) -> (batch, 3, 3).
+    """``B = sum_i a_i b_i r_i^T``; shapes (batch, n, 3), (batch, n, 3), (batch, n) -> (batch, 3, 3)
+    (or (n, 3), (n, 3), (n,) -> (3, 3)); body-frame ``b``, inertial ``r``, units of the
+    weights (``a >= 0``).
 
-    No validation (see :func:`solve_wahba` for the checked entry point).
+    Arguments are checked (finite, ``weights >= 0``, shapes: :class:`DimensionError` naming the
+    argument); unit norms and observability are not (:func:`solve_wahba` does that).
     """
     b_B = np.asarray(b_B, float)
+    r, a = np.shape(r_N), np.shape(weights)
+    if b_B.ndim < 2 or b_B.shape[-1] != 3:
+        raise DimensionError(f"b_B must have shape (batch, n, 3) or (n, 3), got {b_B.shape}",
+                             field="b_B")
+    if r != b_B.shape:
+        raise DimensionError(f"r_N must have the shape of b_B {b_B.shape}, got {r}", field="r_N")
+    if a != b_B.shape[:-1]:
+        raise DimensionError(f"weights must have shape {b_B.shape[:-1]}, got {a}",
+                             field="weights")
     return np.matmul(np.swapaxes(b_B * np.asarray(weights, float)[..., None], -1, -2),
                      np.asarray(r_N, float))
 
 
+@checked
 def davenport_matrix(B):
     """Davenport's ``K`` (batch, 4, 4) for scalar-last quaternions: ``q^T K q = tr(A B^T)``.
 
     ``K = [[S - sigma I, z], [z^T, sigma]]`` with ``S = B + B^T``, ``sigma = tr B`` and
-    ``z = [B23 - B32, B31 - B13, B12 - B21]`` (course notes, statistical methods).
+    ``z = [B23 - B32, B31 - B13, B12 - B21]`` (course notes, statistical methods). ``B``:
+    attitude profile matrix (batch, 3, 3) or (3, 3) (body x inertial, units of the weights),
+    finite (checked); a wrong shape is a :class:`DimensionError` naming ``B``.
     """
     B = np.asarray(B, float)
+    if B.ndim < 2 or B.shape[-2:] != (3, 3):
+        raise DimensionError(f"B must have shape (batch, 3, 3) or (3, 3), got {B.shape}",
+                             field="B")
     S = B + np.swapaxes(B, -1, -2)
     sig = np.trace(B, axis1=-2, axis2=-1)
     z = _axial(B)
@@ -650,6 +673,14 @@ METHODS = tuple(_CORES)
 
 # ----------------------------------------------------------------------------- public API
 
+#: the contract of the batch entry points: scalar options checked, the arrays left to the
+#: per-problem validity policy (flagged, not refused, with on_invalid="flag"); a NaN quaternion
+#: is documented for flagged problems
+_BATCH = checked(skip=("b_B", "r_N", "weights"), nonneg=("unit_tol",),
+                 within={"min_angle_rad": (0.0, np.pi)}, nonfinite_out=True)
+
+
+@_BATCH
 def solve_wahba(b_B, r_N, weights=None, *, method: str = "quest", on_invalid: str = "raise",
                 unit_tol: float = 1e-6, normalize: bool = False,
                 min_angle_rad: float = 1e-3) -> WahbaSolution:
@@ -736,7 +767,7 @@ def _method_doc(name, text):
     f.__doc__ = (f"{text}\n\nSame as ``solve_wahba(b_B, r_N, weights, method={name!r}, **kw)``;"
                  " see :func:`solve_wahba` for parameters (shapes (batch, n, 3), weights "
                  "(batch, n)), the validity policy and the returned :class:`WahbaSolution`.")
-    return f
+    return _BATCH(f)
 
 
 wahba_svd = _method_doc("svd", "SVD solution of Wahba's problem (Markley).")
@@ -752,28 +783,38 @@ algebraic = _method_doc("algebraic", "Weighted pseudo-inverse S W V^T (V W V^T)^
                                      "nearest rotation.")
 
 
+@checked(skip=("b_B", "r_N"), nonneg=("weights",), nonzero=("q_BN",))
 def wahba_loss(q_BN, b_B, r_N, weights=None):
     """Wahba loss ``sum a_i (1 - b_i . A(q) r_i)`` for given attitudes; shapes as in
-    :func:`solve_wahba`, ``q_BN`` (batch, 4). Returns (batch,) (units of the weights).
-    Vectors of zero weight are ignored, as in :func:`solve_wahba`."""
-    b = np.asarray(b_B, float)
-    r = np.asarray(r_N, float)
+    :func:`solve_wahba`, ``q_BN`` (batch, 4) or (4,) (scalar last, ``A = A_BN``, normalised
+    here). Returns (batch,) (units of the weights).
+
+    Vectors of zero weight are ignored (not read), as in :func:`solve_wahba`; every other
+    argument must be finite, the weights ``>= 0`` and ``q_BN`` non-zero (``SpecError`` /
+    ``NonFiniteError`` naming it), the shapes consistent (``DimensionError``)."""
+    b, r, a, single = _shapes(b_B, r_N, weights, 0.0)
     q = np.asarray(q_BN, float)
-    single = b.ndim == 2
+    if q.shape != ((4,) if single else (len(b), 4)):
+        raise DimensionError(f"q_BN must have shape {(4,) if single else (len(b), 4)}, got "
+                             f"{q.shape}", field="q_BN")
     if single:
-        b, r, q = b[None], r[None], q[None]
-    a = np.ones(b.shape[:2]) if weights is None else np.broadcast_to(
-        np.asarray(weights, float).reshape((-1, b.shape[1]) if not single else (1, -1)),
-        b.shape[:2])
-    used = np.isfinite(a) & (a > 0)
+        q = q[None]
+    used = a > 0
+    for name, v in (("b_B", b), ("r_N", r)):
+        if not np.isfinite(v[used]).all():
+            raise NonFiniteArgument("wahba_loss: a vector of positive weight is not finite",
+                                    field=name)
     a = np.where(used, a, 0.0)
     b = np.where(used[..., None], b, 0.0)
     r = np.where(used[..., None], r, 0.0)
-    q = q / np.sqrt(np.sum(q * q, -1))[:, None]  # NaN stays NaN: loss NaN
+    mq = np.abs(q).max(-1, keepdims=True)   # scale first: no overflow of |q|^2
+    q = q / mq
+    q = q / np.sqrt(np.sum(q * q, -1))[:, None]
     out = _loss(q, b, r, a)
     return out[0] if single else out
 
 
+@checked(skip=("b_B", "weights"), nonfinite_out=True)
 def wahba_covariance(b_B, weights, *, on_invalid: str = "raise"):
     """Attitude-error covariance of the Wahba solution (rad^2, body frame), shape (batch, 3, 3).
 
@@ -814,5 +855,8 @@ def wahba_covariance(b_B, weights, *, on_invalid: str = "raise"):
     sing = ev[:, 0] <= 1e-12 * np.maximum(ev[:, -1], 1e-300)
     P = np.linalg.inv(np.where(sing[:, None, None], np.eye(3), F))
     P = np.where(sing[:, None, None], np.inf, P)
+    if on_invalid == "raise" and np.isnan(P).any():  # e.g. weights whose sum overflows
+        raise NonFiniteError("wahba_covariance: the covariance is not finite (weights too large "
+                             "for the float range?)")
     P = np.where(bad[:, None, None], np.nan, P)
     return P[0] if single else P

@@ -150,12 +150,32 @@ class QPAllocator:
         self._rank = None
         self._fixings = {}     # facet -> (zl, zu, fixed mask) with the facet's limits fixed
 
-    def _set_matrix(self, M):
+    def _check_matrix(self, M):
         M = np.asarray(M, dtype=float)
         if M.shape != (self.k, self.n):
             raise DimensionError(f"M must be {self.k} x {self.n}, got {M.shape}", field="M")
         if not np.all(np.isfinite(M)):
             raise NonFiniteError("effectiveness matrix is not finite")
+        return M
+
+    def _check_target(self, target):
+        """``(T, T.tolist())``: the commanded target as an own float array of shape (k,), else
+        a named error (plain Python on the list: the hot path of :meth:`allocate`)."""
+        try:
+            T = np.array(target, dtype=float)
+        except (TypeError, ValueError):
+            raise DimensionError(f"target must be {self.k} numbers, got {target!r:.80}",
+                                 field="target") from None
+        if T.shape != (self.k,):
+            raise DimensionError(f"target must have {self.k} components, got shape {T.shape}",
+                                 field="target")
+        Tl = T.tolist()
+        if not all(map(math.isfinite, Tl)):
+            raise NonFiniteError(f"commanded target is not finite: {str(Tl)[:120]}")
+        return T, Tl
+
+    def _set_matrix(self, M):
+        M = self._check_matrix(M)
         self.M = M.copy()
         self._Md = np.ascontiguousarray(M * self.d)
         self._reset_caches()
@@ -195,17 +215,12 @@ class QPAllocator:
     def max_scale(self, target, M=None, lower=None, upper=None) -> float:
         """Largest ``s in [0, 1]`` with ``M u = s T`` for some admissible ``u`` (stage 1);
         any finite ``T`` (an exact tiny value for a huge command)."""
-        T = np.asarray(target, dtype=float)
-        if T.shape != (self.k,):
-            raise DimensionError(f"target must have {self.k} components, got shape {T.shape}",
-                                 field="target")
-        if not np.all(np.isfinite(T)):
-            raise NonFiniteError(f"target is not finite: {T.tolist()}")
+        T = self._check_target(target)[0]
         Tn, tsc = _normalise(T)
         if tsc == 0.0:
             return 1.0
         nominal = M is None and lower is None and upper is None
-        M = self.M if M is None else np.asarray(M, dtype=float)
+        M = self.M if M is None else self._check_matrix(M)
         lo, hi = self._check_bounds(lower, upper)
         f = self._nominal_facets() if nominal else None
         if f is None:
@@ -219,10 +234,13 @@ class QPAllocator:
         return min(g, tsc) / tsc
 
     def pinv_clipped(self, target, M=None, lower=None, upper=None) -> np.ndarray:
-        """Weighted pseudo-inverse solution clipped to the limits (the classic baseline)."""
-        M = self.M if M is None else np.asarray(M, dtype=float)
+        """Weighted pseudo-inverse solution clipped to the limits (the classic baseline):
+        commands (n, actuator units) for ``target`` (k, units of ``M u``), with optional
+        ``M`` (k x n) and limits (n) as in :meth:`allocate`."""
+        T = self._check_target(target)[0]
+        M = self.M if M is None else self._check_matrix(M)
         lo, hi = self._check_bounds(lower, upper)
-        Tn, tsc = _normalise(np.asarray(target, dtype=float))
+        Tn, tsc = _normalise(T)
         P = self._pinv if M is self.M and self._pinv is not None else _weighted_pinv(
             M, self.weights)
         return np.clip((P @ Tn) * tsc, lo, hi)
@@ -243,17 +261,7 @@ class QPAllocator:
         AllocationResult
         """
         t0 = time.perf_counter()
-        try:
-            T = np.array(target, dtype=float)
-        except (TypeError, ValueError):
-            raise DimensionError(f"target must be {self.k} numbers, got {target!r}",
-                                 field="target") from None
-        if T.shape != (self.k,):
-            raise DimensionError(f"target must have {self.k} components, got shape {T.shape}",
-                                 field="target")
-        Tl = T.tolist()
-        if not all(map(math.isfinite, Tl)):
-            raise NonFiniteError(f"commanded target is not finite: {Tl}")
+        T, Tl = self._check_target(target)
         tmax = max(map(abs, Tl))
         if M is not None:
             self._set_matrix(M)
