@@ -24,7 +24,7 @@ _UNIT_SUFFIX = re.compile(r"_(s|ms|rad|deg|m|km|kg|N|Nm|Nms|A|Am2|T|nT|Hz|hz|rad
 _DIMENSIONLESS = {"n", "k", "tol", "tolerance", "rtol", "atol", "seed", "samples", "steps",
                   "count", "max_iter", "index", "order", "degree", "axis", "alpha", "gain",
                   "confidence", "probability", "percentile", "eps", "fraction", "ratio",
-                  "second", "scale", "weight", "p", "q", "level", "margin"}
+                  "second", "scale", "cap", "weight", "p", "q", "level", "margin"}
 # a unit (or the statement that there is none) in a docstring. One-letter units (s, m, N, A,
 # T) count only in brackets or after "in" ("(s)", "[N m]", "in s"): as bare words they match
 # "A run ...", "the run's" and would pass any docstring.
