@@ -631,3 +631,57 @@ def test_pwm_on_times_never_exceed_the_period(F, period, frac):
     long = exact >= tmin
     assert np.allclose(ton[long], exact[long], rtol=0, atol=1e-15)
     assert np.all(np.isin(ton[~long], [0.0, tmin]))
+
+
+def test_wahba_and_allocation_examples_of_the_issue_are_refused_with_the_argument_named():
+    """The defects found in wahba.py and attopt.mpc.allocation (silent NaN, raw numpy errors,
+    negative weights accepted) now end in named errors."""
+    M = PYR_M
+    cases = [
+        (lambda: wahba.attitude_profile_matrix(WB * np.nan, WR, WW), NonFiniteError, "b_B"),
+        (lambda: wahba.attitude_profile_matrix(WB, WR, WW[:, :2]), DimensionError, "weights"),
+        (lambda: wahba.attitude_profile_matrix(WB, WR[:1], WW), DimensionError, "r_N"),
+        (lambda: wahba.davenport_matrix(WBM * np.nan), NonFiniteError, "B"),
+        (lambda: wahba.davenport_matrix(WBM[:, :2]), DimensionError, "B"),
+        (lambda: wahba.wahba_loss(WQ, WB, WR[:1], WW), DimensionError, "r_N"),
+        (lambda: wahba.wahba_loss(WQ[:1], WB, WR, WW), DimensionError, "q_BN"),
+        (lambda: wahba.wahba_loss(WQ * np.nan, WB, WR, WW), NonFiniteError, "q_BN"),
+        (lambda: wahba.wahba_loss(WQ, WB * np.nan, WR, WW), NonFiniteError, "b_B"),
+        (lambda: wahba.solve_wahba(WB, WR, WW, unit_tol=np.nan), SpecError, "unit_tol"),
+        (lambda: wahba.solve_wahba(WB, WR, WW, on_invalid="flag", min_angle_rad=-1.0),
+         SpecError, "min_angle_rad"),
+        (lambda: ageo.weighted_pinv(M * np.nan), NonFiniteError, "M"),
+        (lambda: ageo.weighted_pinv(M, np.ones(3)), DimensionError, "weights"),
+        (lambda: ageo.weighted_pinv(M, np.ones(1)), DimensionError, "weights"),  # no broadcast
+        (lambda: ageo.weighted_pinv(M, -np.ones(4)), SpecError, "weights"),
+        (lambda: ageo.ray_scale(PYR_C, PYR_H[:3], T3), DimensionError, "h"),  # no zip truncation
+    ]
+    for call, kind, field in cases:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            with pytest.raises(kind) as ei:
+                call()
+        assert getattr(ei.value, "field", None) == field, str(ei.value)
+
+
+def test_wahba_flag_mode_still_flags_per_problem_defects_instead_of_raising():
+    b = WB.copy()
+    b[1, 0] = np.nan
+    sol = wahba.solve_wahba(b, WR, WW, on_invalid="flag")
+    assert sol.valid.tolist() == [True, False]
+    assert sol.flags[1] & wahba.WahbaFlag.NONFINITE and np.all(np.isnan(sol.q_BN[1]))
+    # the good problem is solved exactly (noise-free: b = A r)
+    assert np.allclose(wahba.wahba_loss(sol.q_BN[:1], WB[:1], WR[:1], WW[:1]), 0.0, atol=1e-12)
+
+
+def test_checked_weighted_pinv_agrees_with_numpy_pinv_and_the_kkt_closed_form():
+    """Independent implementations: numpy's SVD pseudo-inverse for unit weights, and the
+    minimum-effort KKT solution W^-1 M^T (M W^-1 M^T)^-1 for positive weights."""
+    w = np.array([1.0, 2.0, 0.5, 4.0])
+    np.testing.assert_allclose(ageo.weighted_pinv(PYR_M), np.linalg.pinv(PYR_M), atol=1e-14)
+    Wi = np.diag(1 / w)
+    ref = Wi @ PYR_M.T @ np.linalg.inv(PYR_M @ Wi @ PYR_M.T)
+    np.testing.assert_allclose(ageo.weighted_pinv(PYR_M, w), ref, atol=1e-13)
+    # the allocator's hot path uses the same (unchecked) function: same answer
+    r = WheelAllocator(RW, weights=w).allocate(T3)
+    np.testing.assert_allclose(r.u, ref @ T3, atol=1e-14)
