@@ -27,6 +27,7 @@ import os
 import sys
 import time
 import traceback
+from concurrent.futures import CancelledError
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,8 +40,9 @@ _log = logging.getLogger("attopt.campaign")
 
 
 class WorkerLost(AttoptError, RuntimeError):
-    """A local worker process died (killed, or crashed in native code); the finished runs are
-    saved and the campaign resumes when run again."""
+    """A local worker process died (killed, or crashed in native code), or the Dask cluster
+    failed (scheduler gone, connection lost); the finished runs are saved and the campaign
+    resumes when run again."""
 
 
 class RunStatus(enum.Enum):
@@ -208,7 +210,7 @@ def _local(campaign, todo, workers, on_record):
 
 def _dask(campaign, todo, scheduler, on_record):
     try:
-        from distributed import Client, as_completed
+        from distributed import Client, KilledWorker, as_completed
     except ImportError:
         raise SpecError("--scheduler needs dask.distributed, which is not installed: pip "
                         "install 'attopt[cluster]' (or run without --scheduler on the local "
@@ -234,7 +236,14 @@ def _dask(campaign, todo, scheduler, on_record):
             i = futures.pop(fut)
             try:
                 rec = fut.result()
-            except Exception as err:  # noqa: BLE001 - e.g. KilledWorker: record, go on
+            except (OSError, TimeoutError, CancelledError) as err:
+                # the cluster, not the run (scheduler gone, connection closed): not recorded,
+                # so that running the command again resumes with these runs
+                raise WorkerLost(f"the Dask cluster failed while running run {i} "
+                                 f"({_one_line(err)}); the finished runs are saved: run the "
+                                 "same command again to resume") from None
+            except (KilledWorker, Exception) as err:  # noqa: BLE001 - run-specific: the run
+                # kills its workers (KilledWorker) or its result cannot come back; recorded
                 rec = RunRecord(i, RunStatus.FAILED, _one_line(err), type(err).__name__, None,
                                 {}, {}, None, campaign.seed, (i,), None, float("nan"))
             on_record(rec)
