@@ -41,12 +41,6 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def write_solution(sol, out_dir, plots=True, *, force=False):
-    """Write a solution's files into ``out_dir`` all-or-nothing; returns the summary dict
-    (same as :meth:`attopt.mpc.slew.solution.Solution.save`)."""
-    return sol.save(out_dir, plots=plots, force=force)
-
-
 def run(args) -> int:
     """Run the command; returns the exit code (see the module docstring)."""
     from attopt.problem.loader import load_problem
