@@ -277,6 +277,18 @@ static void sub_scaled(at_real *restrict y, const at_real *restrict x, at_real a
     if (i < len) y[i] -= a * x[i];
 }
 
+/* y = (y - a x1) - b x2 over len entries (distinct rows; pairs packed as in sub_scaled) */
+static void sub_scaled2(at_real *restrict y, const at_real *restrict x1, at_real a,
+                        const at_real *restrict x2, at_real b, int len)
+{
+    int i;
+    for (i = 0; i + 1 < len; i += 2) {
+        y[i] = (y[i] - a * x1[i]) - b * x2[i];
+        y[i + 1] = (y[i + 1] - a * x1[i + 1]) - b * x2[i + 1];
+    }
+    if (i < len) y[i] = (y[i] - a * x1[i]) - b * x2[i];
+}
+
 static int chol_L(const at_real *H, int n, at_real *L, at_real *T)
 {
     int i, j, k;
@@ -284,18 +296,31 @@ static int chol_L(const at_real *H, int n, at_real *L, at_real *T)
     for (i = 0; i < n; ++i) tr += AT_FABS(H[(size_t)i * (size_t)n + (size_t)i]);
     for (i = 0; i < n; ++i)
         for (j = i; j < n; ++j) T[(size_t)i * (size_t)n + (size_t)j] = H[(size_t)i * (size_t)n + (size_t)j];
-    for (j = 0; j < n; ++j) {
+    /* two pivots per pass: rows j and j + 1 are finished first (row j + 1 takes its update
+     * from row j), then every later row takes both updates in one sweep, in the order of the
+     * one-pivot algorithm ((t - a x_j) - b x_{j+1}: the same result, half the row traffic) */
+    for (j = 0; j < n; j += 2) {
         at_real *Uj = T + (size_t)j * (size_t)n;
-        const at_real v = Uj[j];
-        at_real d;
-        if (!(v > AT_LIT(100.0) * AT_EPS * tr / (at_real)n) || !AT_ISFINITE(v)) return 0;
+        at_real *Uj1 = Uj + n;
+        const at_real piv = AT_LIT(100.0) * AT_EPS * tr / (at_real)n;
+        at_real v = Uj[j], d;
+        if (!(v > piv) || !AT_ISFINITE(v)) return 0;
         d = AT_SQRT(v);
         Uj[j] = d;
         for (i = j + 1; i < n; ++i) Uj[i] = Uj[i] / d;
-        for (k = j + 1; k < n; ++k) {
-            const at_real ujk = Uj[k];
-            if (ujk == AT_LIT(0.0)) continue;
-            sub_scaled(T + (size_t)k * (size_t)n + k, Uj + k, ujk, n - k);
+        if (j + 1 == n) break;
+        if (Uj[j + 1] != AT_LIT(0.0)) sub_scaled(Uj1 + j + 1, Uj + j + 1, Uj[j + 1], n - j - 1);
+        v = Uj1[j + 1];
+        if (!(v > piv) || !AT_ISFINITE(v)) return 0;
+        d = AT_SQRT(v);
+        Uj1[j + 1] = d;
+        for (i = j + 2; i < n; ++i) Uj1[i] = Uj1[i] / d;
+        for (k = j + 2; k < n; ++k) {          /* zero multipliers skipped, as one by one */
+            at_real *Uk = T + (size_t)k * (size_t)n + k;
+            const at_real a = Uj[k], b = Uj1[k];
+            if (a != AT_LIT(0.0) && b != AT_LIT(0.0)) sub_scaled2(Uk, Uj + k, a, Uj1 + k, b, n - k);
+            else if (a != AT_LIT(0.0)) sub_scaled(Uk, Uj + k, a, n - k);
+            else if (b != AT_LIT(0.0)) sub_scaled(Uk, Uj1 + k, b, n - k);
         }
     }
     for (i = 0; i < n; ++i)
