@@ -1,8 +1,8 @@
 """The argument contract of attopt's public numeric functions, stated once (ground floor).
 
 :func:`checked` wraps a public function of :mod:`attopt.sensors`, :mod:`attopt.environment`,
-:mod:`attopt.actuators` or :mod:`attopt.estimation` so that it obeys the same contract as the
-sensors' ``measure()``:
+:mod:`attopt.actuators`, :mod:`attopt.estimation` or :mod:`attopt.mpc.allocation` so that it
+obeys the same contract as the sensors' ``measure()``:
 
 * every numeric argument is finite (``allow_inf`` names those where ``inf`` means "no limit"),
   else :class:`NonFiniteArgument` (a :class:`~attopt.errors.SpecError` naming the argument and

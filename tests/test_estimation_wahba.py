@@ -306,3 +306,19 @@ def test_noisy_near_180_degrees_all_statistical_agree():
     assert err(ref, solve_wahba(b, r, method="quest").q_BN).max() < 1e-9
     assert err(ref, solve_wahba(b, r, method="q_method").q_BN).max() < 1e-9
     assert err(ref, solve_wahba(b, r, method="quest_gibbs").q_BN).max() < 1e-4
+
+
+@pytest.mark.parametrize("w", [1e308, 4.0, 1e-300])
+def test_covariance_closed_form_for_any_finite_weight(w):
+    """Three orthogonal vectors of weight w: F = sum a (I - b b^T) = 2 w I, so P = I / (2 w),
+    also where the sum of the weights overflows (1e308) or 1/w is huge (1e-300)."""
+    P = wahba_covariance(np.eye(3), [w, w, w])
+    np.testing.assert_allclose(P, np.eye(3) * (0.5 / w), rtol=1e-14, atol=0)
+
+
+def test_covariance_beyond_the_float_range_is_refused_or_flagged():
+    from attopt.errors import NonFiniteError
+    with pytest.raises(NonFiniteError):
+        wahba_covariance(np.eye(3), [1e-310] * 3)
+    P = wahba_covariance(np.stack([np.eye(3)] * 2), [[1e-310] * 3, [1.0] * 3], on_invalid="flag")
+    assert np.all(np.isnan(P[0])) and np.allclose(P[1], np.eye(3) / 2)

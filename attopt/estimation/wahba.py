@@ -823,7 +823,9 @@ def wahba_covariance(b_B, weights, *, on_invalid: str = "raise"):
     ``A_true = (I - [dtheta x]) A_est``. Absent vectors (zero weight) are ignored (not read); an
     unobservable geometry gives ``inf`` entries rather than a misleading finite matrix. A
     negative or non-finite weight, or a non-finite used vector, raises :class:`SpecError`
-    (``on_invalid="raise"``) or gives an all-NaN matrix for that problem (``"flag"``).
+    (``on_invalid="raise"``) or gives an all-NaN matrix for that problem (``"flag"``); so does
+    (as :class:`NonFiniteError`) a covariance beyond the float range (subnormal weights). Any
+    finite weights otherwise: they are scaled by their per-problem maximum first.
     """
     if on_invalid not in ("raise", "flag"):
         raise SpecError(f"on_invalid must be 'raise' or 'flag', got {on_invalid!r}",
@@ -850,13 +852,19 @@ def wahba_covariance(b_B, weights, *, on_invalid: str = "raise"):
                         "is not finite", field="weights" if np.any(bad_w[k]) else "b_B")
     a = np.where(used & ~bad[:, None], a, 0.0)
     b = np.where((a > 0)[..., None], b, 0.0)
+    # weights divided by their per-problem maximum (no overflow of the sum for weights up to the
+    # float maximum, none of 1/F for subnormal ones); P = inv(F / amax) / amax
+    amax = a.max(1)
+    amax = np.where(amax > 0, amax, 1.0)
+    a = a / amax[:, None]
     F = a.sum(1)[:, None, None] * np.eye(3) - np.einsum("kn,kni,knj->kij", a, b, b)
     ev = np.linalg.eigvalsh(F)
     sing = ev[:, 0] <= 1e-12 * np.maximum(ev[:, -1], 1e-300)
-    P = np.linalg.inv(np.where(sing[:, None, None], np.eye(3), F))
+    P = np.linalg.inv(np.where(sing[:, None, None], np.eye(3), F)) / amax[:, None, None]
+    over = ~sing & ~np.isfinite(P).all((1, 2))  # the covariance itself beyond the float range
+    if on_invalid == "raise" and over.any():
+        raise NonFiniteError(f"wahba_covariance: problem {int(np.flatnonzero(over)[0])}: the "
+                             "covariance exceeds the float range (weights too small)")
     P = np.where(sing[:, None, None], np.inf, P)
-    if on_invalid == "raise" and np.isnan(P).any():  # e.g. weights whose sum overflows
-        raise NonFiniteError("wahba_covariance: the covariance is not finite (weights too large "
-                             "for the float range?)")
-    P = np.where(bad[:, None, None], np.nan, P)
+    P = np.where((bad | over)[:, None, None], np.nan, P)
     return P[0] if single else P
