@@ -3,7 +3,8 @@
  * input validation, clipping and the NMPC's fallback (shifted plan, then rate damping).
  *
  * The maths is the one written in the docstring of attopt/mpc/nmpc/rti.py, operation for
- * operation (condensing G_k, cost rows M_k, H = 2 Q_UU + 2 blkdiag(Ru'Ru), rows L = [L_h; L_c;
+ * operation up to the order of the additions (H = 2 Q_UU + 2 blkdiag(Ru'Ru), here by a backward
+ * recursion instead of the cost rows M_k of the prediction matrices G_k, rows L = [L_h; L_c;
  * L_s] with the unbounded ones dropped, feedback QP in v = [dU; s]), and the failure handling
  * of attopt/mpc/nmpc/controller.py.  Sizes come from the generated nmpc_problem.h.
  *
