@@ -318,6 +318,7 @@ def test_scheduler_without_dask_is_a_clear_error(tmp_path, monkeypatch):
     with pytest.raises(SpecError, match="needs dask.distributed") as e:
         execute(camp, tmp_path / "o", scheduler="tcp://127.0.0.1:1", progress=False)
     assert e.value.field == "--scheduler"
+    assert not (tmp_path / "o").exists()          # an unusable --scheduler writes nothing
 
 
 def test_core_imports_without_dask_or_pandas():

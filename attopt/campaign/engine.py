@@ -208,54 +208,57 @@ def _local(campaign, todo, workers, on_record):
 
 # ---- dask.distributed --------------------------------------------------------------------------
 
-def _dask(campaign, todo, scheduler, on_record):
+def _connect(scheduler):
+    """A ``distributed.Client`` on ``scheduler`` (before anything is written: an unusable
+    ``--scheduler`` leaves no results folder)."""
     try:
-        from distributed import Client, KilledWorker, as_completed
+        from distributed import Client
     except ImportError:
         raise SpecError("--scheduler needs dask.distributed, which is not installed: pip "
                         "install 'attopt[cluster]' (or run without --scheduler on the local "
                         "cores)", field="--scheduler") from None
     try:
-        client = Client(scheduler, timeout="20s")
+        return Client(scheduler, timeout="20s")
     except (OSError, TimeoutError, ValueError) as err:
         raise SpecError(f"cannot connect to the Dask scheduler at {scheduler!r}: "
                         f"{' '.join(str(err).split())}", field="--scheduler") from None
-    try:
-        threads = max(1, sum(client.nthreads().values()))
-        camp = client.scatter(campaign, broadcast=True)
-        queue = iter(todo)
-        window = 4 * threads
-        futures = {}
-        for i in queue:
-            futures[client.submit(run_one, camp, i, pure=False,
-                                  key=f"attopt-run-{i}-{os.getpid()}-{time.time_ns()}")] = i
-            if len(futures) >= window:
-                break
-        ac = as_completed(list(futures))
-        for fut in ac:
-            i = futures.pop(fut)
-            try:
-                rec = fut.result()
-            except (OSError, TimeoutError, CancelledError) as err:
-                # the cluster, not the run (scheduler gone, connection closed): not recorded,
-                # so that running the command again resumes with these runs
-                raise WorkerLost(f"the Dask cluster failed while running run {i} "
-                                 f"({_one_line(err)}); the finished runs are saved: run the "
-                                 "same command again to resume") from None
-            except (KilledWorker, Exception) as err:  # noqa: BLE001 - run-specific: the run
-                # kills its workers (KilledWorker) or its result cannot come back; recorded
-                rec = RunRecord(i, RunStatus.FAILED, _one_line(err), type(err).__name__, None,
-                                {}, {}, None, campaign.seed, (i,), None, float("nan"))
-            on_record(rec)
-            fut.release()
-            nxt = next(queue, None)
-            if nxt is not None:
-                f2 = client.submit(run_one, camp, nxt, pure=False,
-                                   key=f"attopt-run-{nxt}-{os.getpid()}-{time.time_ns()}")
-                futures[f2] = nxt
-                ac.add(f2)
-    finally:
-        client.close()
+
+
+def _dask(campaign, todo, client, on_record):
+    from distributed import KilledWorker, as_completed
+    threads = max(1, sum(client.nthreads().values()))
+    camp = client.scatter(campaign, broadcast=True)
+    queue = iter(todo)
+    window = 4 * threads
+    futures = {}
+    for i in queue:
+        futures[client.submit(run_one, camp, i, pure=False,
+                              key=f"attopt-run-{i}-{os.getpid()}-{time.time_ns()}")] = i
+        if len(futures) >= window:
+            break
+    ac = as_completed(list(futures))
+    for fut in ac:
+        i = futures.pop(fut)
+        try:
+            rec = fut.result()
+        except (OSError, TimeoutError, CancelledError) as err:
+            # the cluster, not the run (scheduler gone, connection closed): not recorded,
+            # so that running the command again resumes with these runs
+            raise WorkerLost(f"the Dask cluster failed while running run {i} "
+                             f"({_one_line(err)}); the finished runs are saved: run the "
+                             "same command again to resume") from None
+        except (KilledWorker, Exception) as err:  # noqa: BLE001 - run-specific: the run
+            # kills its workers (KilledWorker) or its result cannot come back; recorded
+            rec = RunRecord(i, RunStatus.FAILED, _one_line(err), type(err).__name__, None,
+                            {}, {}, None, campaign.seed, (i,), None, float("nan"))
+        on_record(rec)
+        fut.release()
+        nxt = next(queue, None)
+        if nxt is not None:
+            f2 = client.submit(run_one, camp, nxt, pure=False,
+                               key=f"attopt-run-{nxt}-{os.getpid()}-{time.time_ns()}")
+            futures[f2] = nxt
+            ac.add(f2)
 
 
 # ---- the campaign ---------------------------------------------------------------------------
@@ -294,7 +297,13 @@ def execute(campaign, out_dir, *, runs: int | None = None, workers: int | None =
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
         raise SpecError(f"must be a whole number >= 1, got {workers!r}", field="--workers")
-    store = RunStore.open(out_dir, campaign, force=force)
+    client = _connect(scheduler) if scheduler is not None else None
+    try:
+        store = RunStore.open(out_dir, campaign, force=force)
+    except BaseException:
+        if client is not None:
+            client.close()
+        raise
     done = store.done(n)
     if retry_failed:
         done = {i for i in done if RunStatus(store.read(i)["status"]) is RunStatus.OK}
@@ -328,14 +337,16 @@ def execute(campaign, out_dir, *, runs: int | None = None, workers: int | None =
     try:
         if todo:
             prepared = prepare(campaign)
-            if scheduler is not None:
-                _dask(prepared, todo, scheduler, on_record)
+            if client is not None:
+                _dask(prepared, todo, client, on_record)
             else:
                 _local(prepared, todo, min(workers or default_workers(), len(todo)),
                        on_record)
     finally:
         if bar is not None:
             bar.close()
+        if client is not None:
+            client.close()
     return CampaignResult.collect(campaign, store, n)
 
 
