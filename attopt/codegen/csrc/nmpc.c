@@ -103,6 +103,18 @@ static at_real write_row(int ri, const at_real *D, int nd, int i, const at_real 
     return lval;
 }
 
+/* y += a x over len entries (distinct arrays: restrict lets the compiler pack the pairs into
+ * vector operations, with the result of the plain loop) */
+static void add_scaled(at_real *restrict y, const at_real *restrict x, at_real a, int len)
+{
+    int i;
+    for (i = 0; i + 1 < len; i += 2) {
+        y[i] += a * x[i];
+        y[i + 1] += a * x[i + 1];
+    }
+    if (i < len) y[i] += a * x[i];
+}
+
 /* out = A' Z for Z (NX x NU, row-major), A col-major with the structure of nmpc_a_* */
 static void at_times(const at_real *A, const at_real *Z, at_real *out)
 {
@@ -160,7 +172,8 @@ static void add_cost(int k, at_real *W, at_real *w)
 /* the cost part of the condensed QP by the backward recursion of the module comment */
 static void condense_cost(void)
 {
-    static at_real W[NMPC_NX * NMPC_NX], T[NMPC_NX * NMPC_NX], w[NMPC_NX], wt[NMPC_NX];
+    static at_real W[NMPC_NX * NMPC_NX], T[NMPC_NX * NMPC_NX], At[NMPC_NX * NMPC_NX];
+    static at_real w[NMPC_NX], wt[NMPC_NX];
     static at_real Z[2][NMPC_NX * NMPC_NU];
     int j, i, r, m, e, c;
     memset(W, 0, sizeof W);
@@ -197,27 +210,32 @@ static void condense_cost(void)
             for (m = 0; m < NMPC_NX; ++m)
                 s_Gx[(j * NMPC_NU + c) * NMPC_NX + m] = AT_LIT(2.0) * Z[cur][m * NMPC_NU + c];
         if (j == 0) break;
-        /* W_j = R_j'R_j + A_j' W_{j+1} A_j, w_j = R_j'(R_j c_j + r_j) + A_j' w_{j+1} */
+        /* W_j = R_j'R_j + (A_j' W_{j+1}) A_j, w_j = R_j'(R_j c_j + r_j) + A_j' w_{j+1}, by
+         * row axpys: T = A_j' W (rows of W, W symmetric), then the upper half of T A_j from
+         * the rows of A_j (its transpose At) */
         {
             const at_real *Aj = s_A[j];
-            for (r = 0; r < NMPC_NX; ++r)           /* T = W A_j */
-                for (m = 0; m < NMPC_NX; ++m) {
-                    at_real acc = AT_LIT(0.0);
-                    for (e = nmpc_a_colptr[m]; e < nmpc_a_colptr[m + 1]; ++e)
-                        acc += W[r * NMPC_NX + nmpc_a_row[e]] * Aj[nmpc_a_row[e] + m * NMPC_NX];
-                    T[r * NMPC_NX + m] = acc;
-                }
-            for (m = 0; m < NMPC_NX; ++m) {         /* W = A_j' T (symmetric), w = A_j' w */
+            for (m = 0; m < NMPC_NX; ++m) {
                 at_real acc = AT_LIT(0.0);
-                for (c = m; c < NMPC_NX; ++c) W[m * NMPC_NX + c] = AT_LIT(0.0);
+                for (c = 0; c < NMPC_NX; ++c) T[m * NMPC_NX + c] = AT_LIT(0.0);
                 for (e = nmpc_a_colptr[m]; e < nmpc_a_colptr[m + 1]; ++e) {
                     const int rr = nmpc_a_row[e];
                     const at_real a = Aj[rr + m * NMPC_NX];
-                    for (c = m; c < NMPC_NX; ++c) W[m * NMPC_NX + c] += a * T[rr * NMPC_NX + c];
+                    add_scaled(T + m * NMPC_NX, W + rr * NMPC_NX, a, NMPC_NX);
                     acc += a * w[rr];
                 }
                 wt[m] = acc;
-                for (c = 0; c < m; ++c) W[m * NMPC_NX + c] = W[c * NMPC_NX + m];
+                for (c = 0; c < NMPC_NX; ++c) At[c * NMPC_NX + m] = Aj[c + m * NMPC_NX];
+            }
+            for (m = 0; m < NMPC_NX; ++m) {
+                at_real *Wm = W + m * NMPC_NX;
+                for (c = m; c < NMPC_NX; ++c) Wm[c] = AT_LIT(0.0);
+                for (r = 0; r < NMPC_NX; ++r) {
+                    const at_real t = T[m * NMPC_NX + r];
+                    if (t != AT_LIT(0.0))
+                        add_scaled(Wm + m, At + r * NMPC_NX + m, t, NMPC_NX - m);
+                }
+                for (c = 0; c < m; ++c) Wm[c] = W[c * NMPC_NX + m];
             }
             memcpy(w, wt, sizeof w);
             add_cost(j, W, w);
