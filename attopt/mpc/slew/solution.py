@@ -1,6 +1,7 @@
 """The result of a slew solve, its self-describing summary and :meth:`Solution.save`."""
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -11,7 +12,7 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
     from attopt.mpc.slew.verify import Verification
     from attopt.problem.spec import SlewProblem
 
-__all__ = ["Solution", "SUMMARY_FILES"]
+__all__ = ["Solution", "SolveOutcome", "SUMMARY_FILES"]
 
 SUMMARY_FILES = ("summary.json", "trajectory.csv", "trajectory.npz", "inputs.csv", "inputs.npz",
                  "dense.csv", "dense.npz")
@@ -20,6 +21,26 @@ SUMMARY_FILES = ("summary.json", "trajectory.csv", "trajectory.npz", "inputs.csv
 BINDING_RELATIVE_MARGIN = 1e-3
 """A constraint is reported as binding when its smallest margin is below this fraction of its
 limit (or it is violated)."""
+
+
+class SolveOutcome(enum.Enum):
+    """What a slew solve achieved; :attr:`Solution.status` keeps the optimiser's own word
+    (IPOPT's ``return_status``) as the detail.
+
+    ``OPTIMAL``: the final stage converged to optimality and the re-integrated trajectory
+    verified; ``ACCEPTABLE``: verified, but the final stage stopped at IPOPT's acceptable level
+    (a looser tolerance, see ``summary['optimality']``); ``UNVERIFIED``: the optimiser converged
+    but the verification (integration defect, end conditions, dense path constraints) failed;
+    ``FAILED``: the optimiser did not converge.
+    """
+
+    OPTIMAL = "optimal"
+    ACCEPTABLE = "acceptable"
+    UNVERIFIED = "unverified"
+    FAILED = "failed"
+
+
+_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 @dataclass(frozen=True)
@@ -62,6 +83,16 @@ class Solution:
     u: dict
     verification: Verification
     stats: dict = field(default_factory=dict)
+
+    @property
+    def outcome(self) -> SolveOutcome:
+        """:class:`SolveOutcome` of this solve (``status`` is its detail)."""
+        if self.status not in _CONVERGED:
+            return SolveOutcome.FAILED
+        if not self.success:
+            return SolveOutcome.UNVERIFIED
+        optimal = self.stats.get("optimality", {}).get("optimal", self.status == _CONVERGED[0])
+        return SolveOutcome.OPTIMAL if optimal else SolveOutcome.ACCEPTABLE
 
     @property
     def X(self) -> np.ndarray:
@@ -190,6 +221,7 @@ class Solution:
         s = {
             "problem": self.problem.name,
             "status": self.status,
+            "outcome": self.outcome.value,
             "success": bool(self.success),
             "verified": bool(v.passed),
             "objective": float(self.objective),
