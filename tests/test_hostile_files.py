@@ -79,9 +79,8 @@ def _yaml_keys():
 YAML_KEYS = _yaml_keys()
 DOCS = [(f, yaml.safe_load(f.read_text())) for f in FILES]
 KNOWN = [(f, d) for f, d in DOCS if _kind(d) in LOADERS]
-MINE = ("problem", "scenario", "nmpc")   # kinds that meet the contract (campaign: reported)
-_OTHERS = {"campaign": "campaign loader: own copy of the message formatter, values echoed in "
-                       "full (reported)"}
+MINE = ("problem", "scenario", "nmpc", "campaign")   # every kind meets the contract
+_OTHERS = {}
 
 
 def _params():
@@ -157,8 +156,9 @@ def _get(doc, parts):
         if not isinstance(doc, dict):
             return _MISSING
         key = p
-        while key not in doc and parts and isinstance(parts[0], str):
-            key = f"{key}.{parts.pop(0)}"
+        while key not in doc and parts:   # a dotted key (campaign dispersion paths)
+            nxt = parts.pop(0)
+            key = f"{key}[{nxt}]" if isinstance(nxt, int) else f"{key}.{nxt}"
         if key not in doc:
             return _MISSING
         doc = doc[key]

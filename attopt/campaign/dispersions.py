@@ -75,7 +75,11 @@ def _numeric_array(value, field):
 def _param_like(value, field, nominal_shape, name):
     if value is None:
         return None
-    a = np.array(value, dtype=float)
+    try:
+        a = np.array(value, dtype=float)
+    except ValueError:   # a ragged list (the schema has checked every number is finite)
+        raise SpecError("is a ragged list; give one number or one per element",
+                        field=f"{field}.{name}") from None
     if a.shape != () and a.shape != nominal_shape:
         raise SpecError(f"'{name}' has shape {list(a.shape)} but the field has shape "
                         f"{list(nominal_shape)}; give one number or one per element",

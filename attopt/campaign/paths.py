@@ -78,9 +78,10 @@ def _step(node, part, parts_so_far, field):
         keys = [str(k) for k in node]
         near = difflib.get_close_matches(part, keys, n=1, cutoff=0.6)
         hint = f"; did you mean '{near[0]}'?" if near else ""
+        listed = ", ".join(keys[:5]) + (f", ... ({len(keys)} keys)" if len(keys) > 5 else "")
         raise SpecError(f"'{part}' is not in {here} of the nominal file{hint} (keys there: "
-                        f"{', '.join(keys) or 'none'}; a dispersed field must be written in the "
-                        "nominal file, defaults cannot be dispersed)", field=field)
+                        f"{listed or 'none'}; only fields written in the nominal file can be "
+                        "dispersed)", field=field)
     return node[part]
 
 

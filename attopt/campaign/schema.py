@@ -16,7 +16,7 @@ from typing import Annotated, Any, Dict, List, Literal, Optional, Union
 from pydantic import Field, ValidationError, model_validator
 
 from attopt.errors import SpecError
-from attopt.schema_base import Magnitude, StrictModel
+from attopt.schema_base import Magnitude, StrictModel, excerpt
 
 __all__ = ["CampaignFile", "DISTRIBUTION_MODELS", "validate_campaign_dict"]
 
@@ -340,13 +340,13 @@ def _message(e) -> str:
     if e["type"] == "union_tag_invalid":
         got = e.get("input")
         tag = got.get("type") if isinstance(got, dict) else got
-        return (f"unknown distribution type {tag!r}; expected one of: "
+        return (f"unknown distribution type {excerpt(tag)}; expected one of: "
                 f"{', '.join(DISTRIBUTION_MODELS)}")
     if e["type"] == "union_tag_not_found":
         return f"a dispersion needs 'type' (one of: {', '.join(DISTRIBUTION_MODELS)})"
     text = e["msg"].removeprefix("Value error, ")
     return text if e["type"] in ("value_error", "attopt_number") else \
-        f"{text} (got {e.get('input')!r})"
+        f"{text} (got {excerpt(e.get('input'))})"
 
 
 def validate_campaign_dict(data, source: str) -> CampaignFile:
@@ -371,7 +371,9 @@ def validate_campaign_dict(data, source: str) -> CampaignFile:
                                else e["loc"]) or "<top level>"
             lines.append((field, _message(e)))
         if len(lines) == 1:
-            raise SpecError(lines[0][1], field=lines[0][0], source=source) from None
+            m = lines[0][1]
+            raise SpecError(m if len(m) <= 200 else m[:197] + "...", field=lines[0][0],
+                            source=source) from None
         # as the problem and scenario loaders: the first two, and how many more
         shown = "; ".join(f"field '{f}': {m if len(m) <= 120 else m[:117] + '...'}"
                           for f, m in lines[:2])

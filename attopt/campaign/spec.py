@@ -246,11 +246,29 @@ def campaign_from_dict(data, source: str = "<dict>", *, base_dir=None,
                         field="nominal", source=source) from None
     for d in disp:
         _refuse_integer_field(m.kind, doc, d, nominal_source, source)
+        _check_every_failure_loads(m.kind, doc, d, nominal_source, source)
     return Campaign(name=m.name, description=m.description, source=source,
                     nominal_source=nominal_source, kind=m.kind, seed=m.seed, runs=m.runs,
                     nominal=doc, dispersions=tuple(disp), requirements=tuple(m.requirements),
                     slew_mode=slew_mode, output=m.output, reseed=m.reseed,
                     document=copy.deepcopy(data))
+
+
+def _check_every_failure_loads(kind, doc, d: Dispersion, nominal_source, source):
+    """A failure dispersion that appends mappings (``append``) writes keys the nominal's own
+    loader has not seen: draw it with every candidate failed and validate that document, so a
+    campaign that passes ``check`` cannot fail on the first run that draws a failure."""
+    if not (isinstance(d.model, S.FailureModel) and d.model.append is not None):
+        return
+    forced = Dispersion(d.path, d.model.model_copy(update={"probability": 1.0}))
+    trial = copy.deepcopy(doc)
+    forced.apply(trial, np.random.default_rng(0))
+    try:
+        validate_nominal(kind, trial, nominal_source)
+    except SpecError as err:
+        why = err.message if len(err.message) <= 140 else err.message[:137] + "..."
+        raise SpecError(f"a drawn failure makes the nominal file invalid: {why}",
+                        field=f"dispersions.{d.path}.append", source=source) from None
 
 
 def load_campaign(path) -> Campaign:
