@@ -74,8 +74,9 @@ def run(args) -> int:
         if after:
             print(f"  pointing error after {s['settle_s']:g} s: RMS {after['rms_deg']:.3g} deg, "
                   f"max {after['max_deg']:.3g} deg, final {pe['final_deg']:.3g} deg"
-                  + (f" (requirement {pe['requirement_deg']:.3g} deg, settled at "
-                     f"{pe['settle_time_s']} s)" if pe.get("requirement_deg") else ""))
+                  + (f" (requirement {pe['requirement_deg']:.3g} deg, " + (
+                      f"settled at {pe['settle_time_s']:.6g} s)" if pe.get("settle_time_s")
+                      is not None else "never settled)") if pe.get("requirement_deg") else ""))
         print(f"  final rate {s['rate']['final_deg_s']:.3g} deg/s; fallbacks "
               f"{s['counters']['fallbacks']}")
     if s["pointing_error"].get("met_after_settle") is False:
