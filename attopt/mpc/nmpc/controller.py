@@ -15,6 +15,7 @@ while the plan lasts), then the safe rate-damping law of :mod:`attopt.mpc.nmpc.f
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -30,6 +31,20 @@ from attopt.mpc.nmpc.rti import condensed_qp_function, prepare_function
 from attopt.mpc.nmpc.spec import NMPCSolver, NMPCSpec
 
 __all__ = ["NMPC"]
+
+
+def _finite(a) -> bool:
+    """``np.isfinite(a).all()``: a finite sum proves it (NaN and Inf propagate into the sum);
+    a non-finite sum (a bad entry, or an overflow of finite ones) gets the exact check."""
+    return math.isfinite(a.sum()) or bool(np.isfinite(a).all())
+
+
+def _shifted(A):
+    """``A`` advanced by one node, the last row repeated (``concatenate((A[1:], A[-1:]))``)."""
+    B = np.empty_like(A)
+    B[:-1] = A[1:]
+    B[-1] = A[-1]
+    return B
 
 
 class NMPC:
@@ -77,6 +92,14 @@ class NMPC:
             self.functions["prepare"] = prepare_function(form)
         self.functions["condensed_qp"] = condensed_qp_function(form, self.functions["prepare"])
         self._iq = plant.x_layout["q_BN"]
+        # hot-path constants, looked up once (Layout sizes are computed properties, enum
+        # comparisons and bound-method look-ups cost a few hundred ns each per step)
+        self._nx, self._N, self._dt = plant.n_x, spec.horizon_intervals, spec.dt_s
+        self._u_lo, self._u_up = form.u_lo, form.u_up
+        self._is_rti = spec.solver is NMPCSolver.RTI
+        self._is_gn = spec.solver is NMPCSolver.SQP_GAUSS_NEWTON
+        self._qtol = spec.quaternion_tolerance
+        self._shift_ws = getattr(self._engine or self._nlp, "shift_warm_start", None)
         self.set_reference(reference)
         self.reset()
 
@@ -132,7 +155,7 @@ class NMPC:
         """RTI preparation for the next step (time of the last feedback + dt): linearise and
         condense at the shifted iterate. No-op for the converged solvers, or before the first
         feedback."""
-        if self.spec.solver is not NMPCSolver.RTI or self._t_next is None or self._Xbar is None:
+        if not self._is_rti or self._t_next is None or self._Xbar is None:
             return
         t0 = time.perf_counter()
         self._data = None
@@ -151,9 +174,9 @@ class NMPC:
         self.n_steps += 1
         if self._Xbar is None:
             self._init_guess(t_s, x)
-        if self.spec.solver is NMPCSolver.RTI:
+        if self._is_rti:
             return self._rti(t_s, x)
-        if self.spec.solver is NMPCSolver.SQP_GAUSS_NEWTON:
+        if self._is_gn:
             return self._gn_sqp(t_s, x)
         return self._nlp_step(t_s, x)
 
@@ -177,7 +200,7 @@ class NMPC:
         if not qp.ok:
             return self._fail(t_s, x, StepStatus.QP_FAILED, qp.detail, 1, qp.kkt, prep_time, t0)
         X, U = self._Xbar + qp.dX, self._Ubar + qp.dU
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+        if not (_finite(X) and _finite(U)):
             return self._fail(t_s, x, StepStatus.NONFINITE, "non-finite QP step", 1, qp.kkt,
                               prep_time, t0)
         return self._accept(t_s, X, U, qp.s, StepStatus.SOLVED, qp.detail, 1, qp.kkt,
@@ -231,23 +254,24 @@ class NMPC:
 
     # ------------------------------------------------------------------ helpers
     def _accept(self, t_s, X, U, S, status, detail, it, kkt, tp, tf):
-        u = np.clip(U[0], self.formulation.u_lo, self.formulation.u_up)
-        for a in (u, X, U):  # fresh arrays, now owned by the result and the plan
-            a.setflags(write=False)
+        u = np.minimum(np.maximum(U[0], self._u_lo), self._u_up)  # np.clip, minus its wrapper
+        u.flags.writeable = False  # fresh arrays, now owned by the result and the plan
+        X.flags.writeable = False
+        U.flags.writeable = False
         self._plan = (t_s, X, U, S)
         self._consecutive = 0
         self._set_shifted(X, U, S, t_s)
         return NMPCStep(t_s, u, X, U, status, detail, Fallback.NONE, it, float(kkt), tp, tf,
-                        float(np.max(S, initial=0.0)))
+                        float(S.max(initial=0.0)) if S.size else 0.0)
 
     def _set_shifted(self, X, U, S, t_s):
-        shift = getattr(self._engine or self._nlp, "shift_warm_start", None)
+        shift = self._shift_ws
         if shift is not None:
             shift()
-        self._Xbar = np.concatenate((X[1:], X[-1:]))
-        self._Ubar = np.concatenate((U[1:], U[-1:]))
-        self._Sbar = np.concatenate((S[1:], S[-1:])) if S.size else S
-        self._t_next = t_s + self.spec.dt_s
+        self._Xbar = _shifted(X)
+        self._Ubar = _shifted(U)
+        self._Sbar = _shifted(S) if S.size else S
+        self._t_next = t_s + self._dt
         self._data = None
 
     def _shift_to(self, t_s):
@@ -321,21 +345,25 @@ class NMPC:
         return x
 
     def _check_state(self, x):
-        try:
-            x = np.array(x, dtype=float).ravel()
-        except (TypeError, ValueError):
-            raise DimensionError(f"state x must be numeric, got {type(x).__name__}",
-                                 field="x") from None
-        if x.shape != (self.plant.n_x,):
-            raise DimensionError(f"state x must have {self.plant.n_x} components "
+        if type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 1:
+            x = x.copy()  # the common case: a float vector (own copy, normalised below)
+        else:
+            try:
+                x = np.array(x, dtype=float).ravel()
+            except (TypeError, ValueError):
+                raise DimensionError(f"state x must be numeric, got {type(x).__name__}",
+                                     field="x") from None
+        if x.shape != (self._nx,):
+            raise DimensionError(f"state x must have {self._nx} components "
                                  f"({', '.join(self.plant.x_layout.names)}), got {x.size}",
                                  field="x")
-        if not np.all(np.isfinite(x)):
+        if not _finite(x):
             bad = [n for n, v in self.plant.x_layout.split(x).items() if not np.all(np.isfinite(v))]
             raise NonFiniteError(f"state x has non-finite components in {', '.join(bad)}")
         iq = self._iq
-        n = float(np.sqrt(x[iq] @ x[iq]))
-        if abs(n - 1) > self.spec.quaternion_tolerance:
+        q = x[iq]
+        n = math.sqrt(q @ q)  # correctly rounded, as np.sqrt
+        if abs(n - 1) > self._qtol:
             raise SpecError(f"x[q_BN] has norm {n:.6g}, more than "
                             f"{self.spec.quaternion_tolerance:g} from 1", field="x.q_BN")
         x[iq] /= n
@@ -343,6 +371,8 @@ class NMPC:
 
     @staticmethod
     def _check_time(t_s):
+        if type(t_s) is float and math.isfinite(t_s):  # fast path; the rest checked below
+            return t_s
         if isinstance(t_s, bool) or not np.isscalar(t_s) or not np.isfinite(float(t_s)):
             raise SpecError(f"t_s must be a finite number (s), got {t_s!r}", field="t_s")
         return float(t_s)
