@@ -156,6 +156,84 @@ def test_part_matches_twin_and_singularity_constraint():
             spec.singularity_measure(d), rel=1e-10, abs=1e-14)
 
 
+def random_array(n, rng):
+    """n CMGs with random orthonormal (g_i, s_i) pairs and unequal rotor momenta."""
+    G, S = [], []
+    for _ in range(n):
+        g = rng.normal(size=3)
+        g /= np.linalg.norm(g)
+        s = np.cross(g, rng.normal(size=3))
+        G.append(g)
+        S.append(s / np.linalg.norm(s))
+    return CMGArraySpec(gimbal_axes_B=np.array(G).T, spin_axes_B=np.array(S).T,
+                        rotor_momentum_Nms=rng.uniform(0.5, 3.0, n), max_gimbal_rate_rad_s=1.0,
+                        require_three_axis=False)
+
+
+@pytest.mark.parametrize("which", ["pyramid", "pyramid40", "n3", "n5", "n6"])
+def test_symbolic_singularity_equals_numpy_det(which):
+    """The part's Cauchy-Binet expression against numpy det(B^ B^T) of the twin's Jacobian
+    (built independently here from the axes), at random, zero and singular gimbal angles; and its
+    gradient and Hessian against those of CasADi's det of the symbolic 3 x 3 product."""
+    import casadi as ca
+
+    rng = np.random.default_rng(11)
+    spec = {"pyramid": pyramid(), "pyramid40": pyramid(np.deg2rad(40.0)),
+            "n3": random_array(3, rng), "n5": random_array(5, rng),
+            "n6": random_array(6, rng)}[which]
+    (c,) = cmg_part(spec, min_singularity=0.1).constraints
+    href = np.mean(spec.rotor_momentum_Nms)
+
+    def numpy_measure(d):
+        B = spec.rotor_momentum_Nms * (-spec.spin_axes_B * np.sin(d)
+                                       + spec.transverse_axes_B * np.cos(d)) / href
+        return np.linalg.det(B @ B.T)
+
+    z = [0, 0, 0, 1.0], [0, 0, 0], np.zeros(spec.n), 0
+    angles = list(rng.uniform(-np.pi, np.pi, (200, spec.n))) + [np.zeros(spec.n)]
+    if which.startswith("pyramid"):
+        angles += [np.deg2rad([90, 90, 90, 90]), np.deg2rad([0, 90, 0, 90])]  # singular
+    for d in angles:
+        ref = numpy_measure(d)
+        got = float(c.fn(z[0], z[1], d, z[2], z[3]))
+        assert got == pytest.approx(ref, rel=1e-12, abs=1e-13)
+    # derivatives: the old formulation (det of the symbolic product) as the reference
+    q, w = ca.SX.sym("q", 4), ca.SX.sym("w", 3)
+    d, dd, t = ca.SX.sym("d", spec.n), ca.SX.sym("dd", spec.n), ca.SX.sym("t")
+    Bs = ca.horzcat(*[spec.rotor_momentum_Nms[i] / href
+                      * (-ca.DM(spec.spin_axes_B[:, i]) * ca.sin(d[i])
+                         + ca.DM(spec.transverse_axes_B[:, i]) * ca.cos(d[i]))
+                      for i in range(spec.n)])
+    old = ca.det(Bs @ Bs.T)
+    new = c.fn(q, w, d, dd, t)
+    derivs = ca.Function("derivs", [d], [ca.gradient(old, d), ca.hessian(old, d)[0],
+                                         ca.gradient(new, d), ca.hessian(new, d)[0]])
+    for x in rng.uniform(-np.pi, np.pi, (20, spec.n)):
+        g0, h0, g1, h1 = (np.array(v) for v in derivs(x))
+        np.testing.assert_allclose(g1, g0, rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(h1, h0, rtol=1e-11, atol=1e-12)
+
+
+def test_part_matches_twin_for_a_general_array():
+    """Unequal rotors and skew axes (no shared constants to factor): torque, momentum and the
+    momentum's Jacobian (= the twin's B) of the symbolic part equal the numeric twin."""
+    import casadi as ca
+
+    rng = np.random.default_rng(3)
+    spec = random_array(5, rng)
+    part = cmg_part(spec)
+    q, w, t = ca.SX.sym("q", 4), ca.SX.sym("w", 3), ca.SX.sym("t")
+    d, dd = ca.SX.sym("d", 5), ca.SX.sym("dd", 5)
+    hB = part.dynamics(q, w, d, dd, t)[1]
+    jac = ca.Function("dh_ddelta", [d], [ca.jacobian(hB, d)])
+    for _ in range(20):
+        dl, dd = rng.uniform(-3, 3, 5), rng.uniform(-1, 1, 5)
+        sym = [np.array(v).ravel() for v in part.dynamics([0, 0, 0, 1.0], [0, 0, 0], dl, dd, 0)]
+        for a, b in zip(sym, spec.dynamics(None, None, dl, dd)):
+            np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(np.array(jac(dl)), spec.jacobian(dl), rtol=1e-13, atol=1e-13)
+
+
 def test_total_momentum_conserved_with_gimbals_moving():
     J = RigidBodySpec(np.array([[30.0, 1.0, 0.5], [1.0, 40.0, -0.8], [0.5, -0.8, 25.0]]))
     spec = pyramid()

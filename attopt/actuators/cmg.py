@@ -22,6 +22,7 @@ angle ``beta``, columns exactly the notes' ``h_CMG`` and ``B`` matrices.
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -266,34 +267,101 @@ def steer_null_motion(spec: CMGArraySpec, delta, hdot_B, gain: float = 1.0) -> n
 
 
 # ---------------------------------------------------------------------- symbolic part
+def _lincomb(C, v):
+    """``C @ v`` for a constant matrix ``C`` (numpy) and an SX vector ``v``, written with few
+    operations: exact zeros of ``C`` skipped and, in each row, the entries of one magnitude
+    summed (with their signs) before a single multiplication (none for magnitude 1). The same
+    value as the plain product up to the order of the floating-point sums."""
+    C = np.asarray(C, dtype=float)
+    rows = []
+    for r in C:
+        groups = {}
+        for j in np.flatnonzero(r):
+            groups.setdefault(abs(float(r[j])), []).append(j)
+        acc = None
+        for mag, js in groups.items():
+            pos = [v[j] for j in js if r[j] > 0]
+            neg = [v[j] for j in js if r[j] < 0]
+            e = pos[0] if pos else -neg[0]
+            for x in pos[1:]:
+                e = e + x
+            for x in (neg if pos else neg[1:]):
+                e = e - x
+            term = e if mag == 1.0 else mag * e
+            acc = term if acc is None else acc + term
+        rows.append(ca.SX(0) if acc is None else acc)
+    return ca.vertcat(*rows)
+
+
+def _singularity_expr(spec: CMGArraySpec, c, s):
+    """``det(B^ B^T)`` by the Cauchy-Binet formula: the sum over the gimbal triples ``i < j < k``
+    of ``det[b^_i b^_j b^_k]^2`` (for ``n = 3`` the square of the one determinant, for ``n < 3``
+    zero, as ``det(B^ B^T)`` of a rank-deficient ``B^``).
+
+    ``b^_i = (H_i / H_ref) (t_i cos delta_i - s_i sin delta_i)`` is linear in
+    ``(cos delta_i, sin delta_i)``, so each 3 x 3 minor is a trilinear form in the three gimbals'
+    cosines and sines whose eight coefficients are constant scalar triple products of the unit
+    vectors ``t`` and ``-s`` (computed here in numpy; exact zeros dropped), evaluated in nested
+    (Horner) form. Far smaller value, Jacobian and Hessian expressions than ``det`` of the
+    symbolic 3 x 3 product, same value to round-off."""
+    Hn = spec.rotor_momentum_Nms / spec.h_ref
+    V = (spec.transverse_axes_B, -spec.spin_axes_B)  # b^_i / Hn_i = V0_i cos + V1_i sin
+    trig = [(c[i], s[i]) for i in range(spec.n)]
+    total = None
+    for i, j, k in itertools.combinations(range(spec.n), 3):
+        scale = Hn[i] * Hn[j] * Hn[k]
+        minor = None
+        for ai in (0, 1):
+            mid = None
+            for aj in (0, 1):
+                w = np.cross(V[ai][:, i], V[aj][:, j])
+                co = np.array([[scale * float(w @ V[ak][:, k]) for ak in (0, 1)]])
+                if not np.any(co):
+                    continue
+                term = trig[j][aj] * _lincomb(co, ca.vertcat(*trig[k]))[0]
+                mid = term if mid is None else mid + term
+            if mid is not None:
+                term = trig[i][ai] * mid
+                minor = term if minor is None else minor + term
+        if minor is not None:
+            total = minor * minor if total is None else total + minor * minor
+    return ca.SX(0) if total is None else total
+
+
 @checked(positive=('min_singularity',), nonfinite_out=True)  # inf bounds = unbounded
 def cmg_part(spec: CMGArraySpec, min_singularity: float | None = None, name: str = "cmg"
              ) -> ActuatorPart:
     """The :class:`ActuatorPart` of a CMG array.
 
     State block ``delta`` (n gimbal angles, rad), input block ``delta_dot`` (n, rad/s, bounded
-    by ``max_gimbal_rate_rad_s``); ``torque_B = -B(delta) delta_dot``, ``h_B = sum h_i(delta)``;
-    effort ``sum delta_dot^2``. With ``min_singularity`` a path constraint ``singularity``:
-    ``det(B^ B^T) >= min_singularity`` (dimensionless, :class:`CMGArraySpec`) keeps the slew
-    away from singular configurations.
+    by ``max_gimbal_rate_rad_s``); ``torque_B = -B(delta) delta_dot`` (N m, B),
+    ``h_B = sum h_i(delta)`` (N m s, B); effort ``sum delta_dot^2``. With ``min_singularity`` a
+    path constraint ``singularity``: ``det(B^ B^T) >= min_singularity`` (dimensionless,
+    :class:`CMGArraySpec`) keeps the slew away from singular configurations.
+
+    The expressions are written for cheap derivatives (the slew NLP evaluates their Hessians):
+    ``cos delta`` and ``sin delta`` computed once and shared, the rotor momenta folded into the
+    constant axes, equal constants factored out of the sums, and the singularity measure as the
+    Cauchy-Binet sum of squared 3 x 3 minors of ``B^`` (:func:`_singularity_expr`); values equal
+    the numeric twin (:meth:`CMGArraySpec.dynamics`, :meth:`~CMGArraySpec.singularity_measure`)
+    to round-off.
     """
     n = spec.n
     q, w = ca.SX.sym("q_BN", 4), ca.SX.sym("omega_B", 3)
     d, dd, t = ca.SX.sym("delta", n), ca.SX.sym("delta_dot", n), ca.SX.sym("t")
-    H = ca.DM(spec.rotor_momentum_Nms).T
-    S, Tr = ca.DM(spec.spin_axes_B), ca.DM(spec.transverse_axes_B)
-    cd, sd = ca.cos(d).T, ca.sin(d).T
-    ones = ca.DM.ones(3, 1)
-    Hm = (ones @ H) * (S * (ones @ cd) + Tr * (ones @ sd))
-    Bm = (ones @ H) * (-S * (ones @ sd) + Tr * (ones @ cd))
-    dyn = ca.Function(f"{name}_dynamics", [q, w, d, dd, t], [-Bm @ dd, Hm @ ca.DM.ones(n, 1), dd],
+    H = spec.rotor_momentum_Nms
+    SH, TH = spec.spin_axes_B * H, spec.transverse_axes_B * H  # H_i s_i, H_i t_i (N m s)
+    cd, sd = ca.cos(d), ca.sin(d)
+    h_B = _lincomb(np.hstack([SH, TH]), ca.vertcat(cd, sd))  # sum H_i (s_i cos + t_i sin)
+    # -B delta_dot = sum H_i (s_i sin - t_i cos) delta_dot_i
+    torque = _lincomb(np.hstack([SH, -TH]), ca.vertcat(sd * dd, cd * dd))
+    dyn = ca.Function(f"{name}_dynamics", [q, w, d, dd, t], [torque, h_B, dd],
                       ["q_BN", "omega_B", "x_a", "u_a", "t"], ["torque_B", "h_B", "x_a_dot"])
     cons = []
     if min_singularity is not None:
         min_singularity = scalar(min_singularity, "min_singularity", allow_zero=True,
                                  unit="(dimensionless)")
-        Bh = Bm / spec.h_ref
-        g = ca.Function(f"{name}_singularity", [q, w, d, dd, t], [ca.det(Bh @ Bh.T)])
+        g = ca.Function(f"{name}_singularity", [q, w, d, dd, t], [_singularity_expr(spec, cd, sd)])
         cons.append(PathConstraint("singularity", g, (float(min_singularity),), (np.inf,), "-",
                                    needs_inputs=False))
     eff = ca.Function(f"{name}_effort", [d, dd], [ca.dot(dd, dd)])
@@ -301,3 +369,4 @@ def cmg_part(spec: CMGArraySpec, min_singularity: float | None = None, name: str
     return make_part(name, (Block("delta", n, None, None, "rad"),),
                      (Block("delta_dot", n, -rmax, rmax, "rad/s"),), dyn, cons, eff,
                      initial_state={"delta": spec.initial_gimbal_rad})
+
