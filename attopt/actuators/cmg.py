@@ -369,4 +369,3 @@ def cmg_part(spec: CMGArraySpec, min_singularity: float | None = None, name: str
     return make_part(name, (Block("delta", n, None, None, "rad"),),
                      (Block("delta_dot", n, -rmax, rmax, "rad/s"),), dyn, cons, eff,
                      initial_state={"delta": spec.initial_gimbal_rad})
-
