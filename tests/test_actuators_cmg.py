@@ -274,7 +274,7 @@ def test_bad_call_inputs_refused_naming_the_field():
      "gimbal_axes_B"),  # two CMGs
     (dict(max_gimbal_rate_rad_s=-1.0), "max_gimbal_rate_rad_s"),
     (dict(rotor_momentum_Nms=np.nan), "rotor_momentum_Nms"),
-    (dict(initial_gimbal_rad=np.deg2rad([90, 90, 90, 90])), "initial_gimbal_rad"),
+    (dict(gimbal_angles_rad=np.deg2rad([90, 90, 90, 90])), "gimbal_angles_rad"),
 ])
 def test_bad_specs(kw, field):
     base = pyramid()

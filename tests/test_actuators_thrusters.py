@@ -32,10 +32,10 @@ def test_couples_preset_by_hand():
 def test_torque_matrix_is_r_cross_f_about_the_centre_of_mass():
     spec = ThrusterArraySpec([[1.0, -1.0, 0, 0], [0, 0, 1.0, -1.0], [0, 0, 0.2, 0.2]],
                            [[0, 0, 1, -1], [1, -1, 0, 0], [0, 0, 0, 0]], 2.0,
-                           require_three_axis=False, com_B=[0, 0, 0.2])
+                           require_three_axis=False, com_m=[0, 0, 0.2])
     for i in range(4):
         np.testing.assert_allclose(spec.torque_matrix[:, i],
-                                   np.cross(spec.positions_B[:, i] - [0, 0, 0.2],
+                                   np.cross(spec.positions_m[:, i] - [0, 0, 0.2],
                                             spec.directions_B[:, i]))
     # a pure couple: zero force, torque (r1 - r2) x F (notes)
     F = np.array([1.0, 1.0, 0, 0])
@@ -78,10 +78,10 @@ def test_sets_that_cannot_push_every_way_are_refused():
         ThrusterArraySpec(np.zeros((3, 2)), [[1, 0], [0, 0], [0, 0]], 1.0)
     assert e.value.field == "directions_B"  # zero-length direction
     with pytest.raises(SpecError) as e:
-        ThrusterArraySpec(couples12().positions_B, couples12().directions_B, -1.0)
+        ThrusterArraySpec(couples12().positions_m, couples12().directions_B, -1.0)
     assert e.value.field == "max_thrust_N"
     with pytest.raises(SpecError) as e:
-        ThrusterArraySpec(couples12().positions_B, couples12().directions_B, 1.0, isp_s=np.nan)
+        ThrusterArraySpec(couples12().positions_m, couples12().directions_B, 1.0, isp_s=np.nan)
     assert e.value.field == "isp_s"
 
 
@@ -100,7 +100,7 @@ def test_pwm_delivers_the_mean_impulse_and_quantises_to_the_impulse_bit():
     ton = pwm_on_times([0.25, 0.04, 0.12, 2.0], 1.0, 0.1, min_on_time_s=0.02)
     np.testing.assert_allclose(ton, [0.025, 0.0, 0.02, 0.1])
     # MIB = F_max * t_min
-    spec = ThrusterArraySpec(couples12().positions_B, couples12().directions_B, 2.0,
+    spec = ThrusterArraySpec(couples12().positions_m, couples12().directions_B, 2.0,
                            min_impulse_bit_Ns=0.01)
     np.testing.assert_allclose(spec.min_on_time_s, 0.005)
 

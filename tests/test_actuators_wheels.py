@@ -276,7 +276,7 @@ def test_energy_balance_equals_motor_work():
 
     def energy(x):
         w, h = x[4:7], x[7:]
-        return 0.5 * w @ J.inertia_B @ w + np.sum(h**2 / (2 * Is))
+        return 0.5 * w @ J.inertia_kg_m2 @ w + np.sum(h**2 / (2 * Is))
 
     def rhs(t, xe):
         x = xe[:-1]

@@ -274,7 +274,7 @@ def test_closed_loop_slew_with_allocator_in_the_loop():
         q, w, h = x[:4], x[4:7], x[7:]
         qe = quat_error(q_ref, q)
         qe = qe if qe[3] >= 0 else -qe
-        T = -0.8 * qe[:3] - 2.0 * w + np.cross(w, J.inertia_B @ w + spec.axes_B @ h)
+        T = -0.8 * qe[:3] - 2.0 * w + np.cross(w, J.inertia_kg_m2 @ w + spec.axes_B @ h)
         r = alloc.allocate(T, h_w=h, omega_B=w)
         assert np.all(np.abs(r.u) <= 0.1 + 1e-12) and np.all(np.isfinite(r.u))
         saturated += not r.feasible

@@ -180,9 +180,9 @@ def test_rigid_body_spec_refuses_bad_inertia(J, match):
 def test_rigid_body_spec_is_immutable():
     spec = RigidBodySpec(np.diag([1.0, 2.0, 2.5]))
     with pytest.raises(ValueError):
-        spec.inertia_B[0, 0] = 5.0
+        spec.inertia_kg_m2[0, 0] = 5.0
     with pytest.raises(AttributeError):
-        spec.inertia_B = np.eye(3)
+        spec.inertia_kg_m2 = np.eye(3)
     assert isinstance(euler_function(spec), ca.Function)
 
 

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from attopt._deprecation import renamed_fields
 from attopt.actuators._validate import (directions, make_part, per_actuator, readonly, scalar,
                                         spec_equal, unit_columns)
 from attopt.dynamics.plant import ActuatorPart, Block, PathConstraint
@@ -52,7 +53,8 @@ class CMGArraySpec:
         axes (normalised; refused if not normal to 1e-6)
     rotor_momentum_Nms : rotor angular momentum ``H_i`` (N m s), > 0
     max_gimbal_rate_rad_s : gimbal rate limit (rad/s), > 0
-    initial_gimbal_rad : gimbal angles at the start (rad), default 0
+    gimbal_angles_rad : gimbal angles at the start (rad), default 0 (the YAML key
+        ``initial.gimbal_angles_rad``; formerly ``initial_gimbal_rad``)
     require_three_axis : refuse arrays that cannot give three-axis torque at the initial gimbal
         angles (fewer than 3 CMGs, or a singular start)
     """
@@ -61,7 +63,7 @@ class CMGArraySpec:
     spin_axes_B: np.ndarray
     rotor_momentum_Nms: np.ndarray
     max_gimbal_rate_rad_s: np.ndarray
-    initial_gimbal_rad: np.ndarray | float = 0.0
+    gimbal_angles_rad: np.ndarray | float = 0.0
     require_three_axis: bool = True
     transverse_axes_B: np.ndarray = field(init=False, repr=False)
     """``t_i = g_i x s_i`` (3 x n), derived."""
@@ -86,16 +88,16 @@ class CMGArraySpec:
                                                    "rotor_momentum_Nms", unit="(N m s)"))
         s(self, "max_gimbal_rate_rad_s", per_actuator(self.max_gimbal_rate_rad_s, n,
                                                       "max_gimbal_rate_rad_s", unit="(rad/s)"))
-        s(self, "initial_gimbal_rad", per_actuator(self.initial_gimbal_rad, n,
-                                                   "initial_gimbal_rad", positive=False))
+        s(self, "gimbal_angles_rad", per_actuator(self.gimbal_angles_rad, n,
+                                                   "gimbal_angles_rad", positive=False))
         if self.require_three_axis:
             if n < 3:
                 raise SpecError(f"{n} CMG(s) cannot give three-axis torque (at least 3 needed)",
                                 field="gimbal_axes_B")
-            m = self.singularity_measure(self.initial_gimbal_rad)
+            m = self.singularity_measure(self.gimbal_angles_rad)
             if m < 1e-9:
                 raise SpecError(f"the initial gimbal angles are singular (det(B B^T)/H^6 = "
-                                f"{m:.3g}): no torque about some axis", field="initial_gimbal_rad")
+                                f"{m:.3g}): no torque about some axis", field="gimbal_angles_rad")
 
     @classmethod
     def pyramid4(cls, beta_rad: float = PYRAMID_SKEW_RAD, *, rotor_momentum_Nms,
@@ -368,4 +370,8 @@ def cmg_part(spec: CMGArraySpec, min_singularity: float | None = None, name: str
     rmax = spec.max_gimbal_rate_rad_s
     return make_part(name, (Block("delta", n, None, None, "rad"),),
                      (Block("delta_dot", n, -rmax, rmax, "rad/s"),), dyn, cons, eff,
-                     initial_state={"delta": spec.initial_gimbal_rad})
+                     initial_state={"delta": spec.gimbal_angles_rad})
+
+
+# former name of gimbal_angles_rad (the YAML key), kept with a DeprecationWarning
+renamed_fields(CMGArraySpec, {"initial_gimbal_rad": "gimbal_angles_rad"})

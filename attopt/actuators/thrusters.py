@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from attopt._deprecation import renamed_fields
 from attopt.actuators._validate import (finite_array, make_part, per_actuator, readonly, scalar,
                                         spec_equal, unit_columns)
 from attopt.dynamics.plant import ActuatorPart, Block
@@ -108,40 +109,40 @@ class ThrusterArraySpec:
 
     Attributes
     ----------
-    positions_B : 3 x n thruster positions in B (m)
+    positions_m : 3 x n thruster positions in B (m) (formerly ``positions_B``)
     directions_B : 3 x n directions of the force on the spacecraft (normalised; zero refused)
     max_thrust_N : thrust when on / upper limit (N), > 0
     isp_s : specific impulse (s), > 0
     min_impulse_bit_Ns : smallest impulse a pulse can deliver (N s), >= 0
-    com_B : centre of mass in B (m); torques are about it
+    com_m : centre of mass in B (m); torques are about it (formerly ``com_B``)
     require_three_axis : refuse sets that cannot produce every body torque with ``F >= 0``
         (rank-3 torque matrix with a strictly positive null-space vector)
     """
 
-    positions_B: np.ndarray
+    positions_m: np.ndarray
     directions_B: np.ndarray
     max_thrust_N: np.ndarray
     isp_s: np.ndarray | float = 220.0
     min_impulse_bit_Ns: np.ndarray | float = 0.0
-    com_B: np.ndarray = (0.0, 0.0, 0.0)
+    com_m: np.ndarray = (0.0, 0.0, 0.0)
     require_three_axis: bool = True
 
     def __post_init__(self):
         s = object.__setattr__
         D = unit_columns(self.directions_B, "directions_B")
         n = D.shape[1]
-        P = finite_array(self.positions_B, "positions_B")
+        P = finite_array(self.positions_m, "positions_m")
         if P.ndim == 1 and P.shape == (3,):
             P = P[:, None]
         if P.shape != (3, n):
-            raise DimensionError(f"positions_B must be 3 x {n} like directions_B, got shape "
-                                 f"{P.shape}", field="positions_B")
-        c = finite_array(self.com_B, "com_B")
+            raise DimensionError(f"positions_m must be 3 x {n} like directions_B, got shape "
+                                 f"{P.shape}", field="positions_m")
+        c = finite_array(self.com_m, "com_m")
         if c.shape != (3,):
-            raise DimensionError(f"com_B must have 3 components, got {c.shape}", field="com_B")
+            raise DimensionError(f"com_m must have 3 components, got {c.shape}", field="com_m")
         s(self, "directions_B", D)
-        s(self, "positions_B", readonly(P))
-        s(self, "com_B", readonly(c))
+        s(self, "positions_m", readonly(P))
+        s(self, "com_m", readonly(c))
         s(self, "max_thrust_N", per_actuator(self.max_thrust_N, n, "max_thrust_N", unit="(N)"))
         s(self, "isp_s", per_actuator(self.isp_s, n, "isp_s", unit="(s)"))
         s(self, "min_impulse_bit_Ns", per_actuator(self.min_impulse_bit_Ns, n,
@@ -153,12 +154,12 @@ class ThrusterArraySpec:
             if r < 3:
                 raise SpecError(f"{n} thruster(s) give a torque matrix of rank {r}: three-axis "
                                 "control needs rank 3 (pass require_three_axis=False to accept)",
-                                field="positions_B/directions_B")
+                                field="positions_m/directions_B")
             if positive_null_vector(R) is None:
                 raise SpecError(f"the {n} thrusters cannot produce every torque with "
                                 "non-negative thrust (no positive null-space vector of the "
                                 "torque matrix; add opposing thrusters)",
-                                field="positions_B/directions_B")
+                                field="positions_m/directions_B")
 
     @classmethod
     def couples12(cls, arm_m: float, max_thrust_N, **kw) -> "ThrusterArraySpec":
@@ -188,7 +189,7 @@ class ThrusterArraySpec:
     @property
     def torque_matrix(self) -> np.ndarray:
         """``R = [(r_i - c) x f_i]`` (3 x n, m): body torque per newton of thrust."""
-        arm = self.positions_B - self.com_B[:, None]
+        arm = self.positions_m - self.com_m[:, None]
         return readonly(np.cross(arm.T, self.directions_B.T).T)
 
     @property
@@ -372,6 +373,9 @@ def spin_pulse_impulse(force_N: float, arm_m: float, half_arc_rad: float, spin_r
     ang = centre_angle_rad + w * ignition_delay_s
     return np.array([mag * np.cos(ang), mag * np.sin(ang)])
 
+
+# former names of positions_m and com_m (the YAML keys), kept with a DeprecationWarning
+renamed_fields(ThrusterArraySpec, {"positions_B": "positions_m", "com_B": "com_m"})
 
 ThrusterSetSpec = ThrusterArraySpec
 """Deprecated name of :class:`ThrusterArraySpec` (spec classes of actuator sets are named

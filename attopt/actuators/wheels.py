@@ -29,8 +29,6 @@ with ``k = tau_max / (Omega_sat - Omega_knee)``, together with ``|tau| <= tau_ma
 """
 from __future__ import annotations
 
-import warnings
-
 import dataclasses
 import operator
 from dataclasses import dataclass
@@ -38,6 +36,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from attopt._deprecation import renamed_fields
 from attopt.actuators._validate import (directions, make_part, per_actuator, rank_report,
                                         readonly, scalar, spec_equal, unit_columns)
 from attopt.dynamics.plant import ActuatorPart, Block, PathConstraint
@@ -412,25 +411,6 @@ def wheel_part(spec: WheelArraySpec, name: str = "wheels") -> ActuatorPart:
                      initial_state={"h_w": spec.bias_momentum_Nms})
 
 
-def _accept_deprecated_spin_inertia(cls):
-    """``WheelArraySpec(spin_inertia_kgm2=...)`` and ``spec.spin_inertia_kgm2``: the former
-    name of ``spin_inertia_kg_m2`` (the YAML key's name), kept with a DeprecationWarning."""
-    init = cls.__init__
-
-    def __init__(self, *args, spin_inertia_kgm2=None, **kwargs):
-        if spin_inertia_kgm2 is not None:
-            warnings.warn("WheelArraySpec(spin_inertia_kgm2=...) is deprecated; use "
-                          "spin_inertia_kg_m2", DeprecationWarning, stacklevel=2)
-            kwargs["spin_inertia_kg_m2"] = spin_inertia_kgm2
-        init(self, *args, **kwargs)
-
-    __init__.__doc__ = init.__doc__
-    __init__.__wrapped__ = init
-    cls.__init__ = __init__
-    cls.spin_inertia_kgm2 = property(lambda self: self.spin_inertia_kg_m2,
-                                     doc="Deprecated name of ``spin_inertia_kg_m2`` (kg m^2).")
-    return cls
-
-
-_accept_deprecated_spin_inertia(WheelArraySpec)
+# former name of spin_inertia_kg_m2 (the YAML key), kept with a DeprecationWarning
+renamed_fields(WheelArraySpec, {"spin_inertia_kgm2": "spin_inertia_kg_m2"})
 

@@ -210,7 +210,7 @@ def assemble_plant(body: RigidBodySpec, parts: Sequence[ActuatorPart],
     u = ca.SX.sym("u", u_layout.size)
     t = ca.SX.sym("t")
     q, w = x[0:4], x[4:7]
-    J = ca.DM(body.inertia_B)
+    J = ca.DM(body.inertia_kg_m2)
     torque = ca.SX.zeros(3)
     h_int = ca.SX.zeros(3)
     xdot_a = []
@@ -240,7 +240,7 @@ def assemble_plant(body: RigidBodySpec, parts: Sequence[ActuatorPart],
         torque += e.fn(q, w, t)
     H_B = J @ w + h_int
     wdot = ca.solve(J, -ca.cross(w, H_B) + torque) if not body.is_diagonal else \
-        (-ca.cross(w, H_B) + torque) / ca.DM(np.diag(body.inertia_B))
+        (-ca.cross(w, H_B) + torque) / ca.DM(np.diag(body.inertia_kg_m2))
     # A_BN^T H_B: inertial components of the total momentum
     from attopt.dynamics.symbolic import quat_to_dcm_expr
     H_N = quat_to_dcm_expr(q).T @ H_B

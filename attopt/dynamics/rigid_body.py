@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from attopt._deprecation import renamed_fields
 from attopt.arrays import readonly
 from attopt.errors import DimensionError, SpecError
 
@@ -23,46 +24,56 @@ class RigidBodySpec:
     Validated: 3x3, finite, symmetric (to 1e-9 relative), positive definite, and the principal
     moments satisfy the triangle inequality (``I1 + I2 >= I3`` etc., to 1e-9 relative) that every
     physical body obeys.
+
+    Attributes
+    ----------
+    inertia_kg_m2 : 3 x 3 inertia matrix about the centre of mass, in B (kg m^2); 3 principal
+        moments are taken as a diagonal matrix (the YAML key ``spacecraft.inertia_kg_m2``;
+        formerly ``inertia_B``)
     """
 
-    inertia_B: np.ndarray
+    inertia_kg_m2: np.ndarray
 
     def __post_init__(self):
-        J = np.asarray(self.inertia_B, dtype=float)
+        J = np.asarray(self.inertia_kg_m2, dtype=float)
         if J.shape == (3,):
             J = np.diag(J)
         if J.shape != (3, 3):
             raise DimensionError(f"inertia must be a 3x3 matrix or 3 principal moments, got "
-                                 f"shape {J.shape}", field="inertia")
+                                 f"shape {J.shape}", field="inertia_kg_m2")
         if not np.all(np.isfinite(J)):
-            raise SpecError("inertia has non-finite entries", field="inertia")
+            raise SpecError("inertia has non-finite entries", field="inertia_kg_m2")
         scale = np.max(np.abs(J))
         if scale == 0:
-            raise SpecError("inertia is zero", field="inertia")
+            raise SpecError("inertia is zero", field="inertia_kg_m2")
         if np.max(np.abs(J - J.T)) > 1e-9 * scale:
             raise SpecError("inertia matrix is not symmetric (J[i][j] != J[j][i])",
-                            field="inertia")
+                            field="inertia_kg_m2")
         J = 0.5 * (J + J.T)
         ev = np.linalg.eigvalsh(J)
         if ev[0] <= 0:
             raise SpecError(f"inertia is not positive definite (eigenvalues {ev.tolist()} kg m^2)",
-                            field="inertia")
+                            field="inertia_kg_m2")
         if ev[0] + ev[1] < ev[2] * (1 - 1e-9):
             raise SpecError(f"principal moments {ev.tolist()} violate the triangle inequality "
-                            "I1 + I2 >= I3; no physical body has this inertia", field="inertia")
-        object.__setattr__(self, "inertia_B", readonly(J))
+                            "I1 + I2 >= I3; no physical body has this inertia", field="inertia_kg_m2")
+        object.__setattr__(self, "inertia_kg_m2", readonly(J))
 
     @property
     def is_diagonal(self) -> bool:
-        J = self.inertia_B
+        J = self.inertia_kg_m2
         return bool(np.all(J == np.diag(np.diag(J))))
 
     def __eq__(self, other):
-        return isinstance(other, RigidBodySpec) and np.array_equal(self.inertia_B,
-                                                                   other.inertia_B)
+        return isinstance(other, RigidBodySpec) and np.array_equal(self.inertia_kg_m2,
+                                                                   other.inertia_kg_m2)
 
     def __hash__(self):
-        return hash(self.inertia_B.tobytes())
+        return hash(self.inertia_kg_m2.tobytes())
+
+
+# former name of inertia_kg_m2 (the YAML key), kept with a DeprecationWarning
+renamed_fields(RigidBodySpec, {"inertia_B": "inertia_kg_m2"})
 
 
 def euler_rhs(J, omega_B, h_B=None, torque_B=None, hdot_B=None):
@@ -88,7 +99,7 @@ def euler_function(spec: RigidBodySpec) -> ca.Function:
     ``J wdot = -w x (J w + h_B) - hdot_B + torque_B``.
     """
     w, h, hd, tq = (ca.SX.sym(n, 3) for n in ("omega_B", "h_B", "hdot_B", "torque_B"))
-    J = ca.DM(spec.inertia_B)
+    J = ca.DM(spec.inertia_kg_m2)
     wdot = ca.solve(J, -ca.cross(w, J @ w + h) - hd + tq)
     return ca.Function("euler", [w, h, hd, tq], [wdot], ["omega_B", "h_B", "hdot_B", "torque_B"],
                        ["omega_dot_B"])

@@ -58,7 +58,7 @@ def gravity_gradient(body: RigidBodySpec, orbit: KeplerOrbit, rotor_inertia_B=No
     r_N, _ = orbit.state_function()(t)
     r = ca.norm_2(r_N)
     rh_B = quat_to_dcm_expr(q) @ (r_N / r)
-    Jt = np.asarray(body.inertia_B, dtype=float)
+    Jt = np.asarray(body.inertia_kg_m2, dtype=float)
     if rotor_inertia_B is not None:
         R = np.asarray(rotor_inertia_B, dtype=float)
         if R.shape != (3, 3) or not np.all(np.isfinite(R)):

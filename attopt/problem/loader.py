@@ -196,15 +196,14 @@ def _end(m: S.EndModel) -> BoundaryCondition:
 # (units) of one quantity: the one present in the user's mapping is named.
 _SPEC_TO_YAML = {
     # rigid body, boundary conditions
-    "inertia": "inertia_kg_m2", "rate": ("rate_rad_s", "rate_deg_s"),
+    "rate": ("rate_rad_s", "rate_deg_s"),
     "h_w": "wheel_momentum_Nms", "delta": ("gimbal_angles_rad", "gimbal_angles_deg"),
     # actuators
     "elevation_rad": "pyramid_elevation_deg", "spin_inertia_kg_m2": "spin_inertia_kg_m2",
     "saturation_speed_rad_s": ("saturation_speed_rad_s", "saturation_speed_rpm"),
     "knee_speed_rad_s": ("knee_speed_rad_s", "knee_speed_rpm"), "beta_rad": "skew_angle_deg",
     "max_gimbal_rate_rad_s": ("max_gimbal_rate_rad_s", "max_gimbal_rate_deg_s"),
-    "positions_B": "positions_m", "com_B": "com_m", "index": "failed",
-    "positions_B/directions_B": "positions_m",
+    "index": "failed", "positions_m/directions_B": "positions_m",
     # cones and rate limits
     "half_angle": ("half_angle_deg", "half_angle_rad"),
     "max_rate": ("max_rate_rad_s", "max_rate_deg_s"),
@@ -225,8 +224,8 @@ _SPEC_TO_YAML = {
     "sigma0_bias_rad_s": "sigma0_bias_deg_h", "mounting": "boresight_B",
 }
 # spec fields whose YAML key lives elsewhere in the file
-_SPEC_TO_YAML_ABSOLUTE = {"initial_gimbal_rad": ("initial.gimbal_angles_rad",
-                                                  "initial.gimbal_angles_deg"),
+_SPEC_TO_YAML_ABSOLUTE = {"gimbal_angles_rad": ("initial.gimbal_angles_rad",
+                                                 "initial.gimbal_angles_deg"),
                           "sigma_arw_rad_sqrt_s": "sensors.gyro.arw_rad_sqrt_s",
                           "sigma_rrw_rad_s_sqrt_s": "sensors.gyro.rrw_rad_s_sqrt_s"}
 
@@ -275,7 +274,7 @@ def yaml_field(field: str | None, data) -> str | None:
     if not parts or isinstance(parts[-1], int):
         return field
     head, leaf = parts[:-1], parts[-1]
-    if leaf in _SPEC_TO_YAML_ABSOLUTE:
+    if leaf in _SPEC_TO_YAML_ABSOLUTE and _lookup(data, parts) is None:
         head, target = [], _SPEC_TO_YAML_ABSOLUTE[leaf]
     elif leaf in _SPEC_TO_YAML and _lookup(data, parts) is None:
         target = _SPEC_TO_YAML[leaf]
@@ -332,7 +331,7 @@ def _actuator(m, initial: BoundaryCondition | None = None) -> ActuatorSet:
         rate = m.max_gimbal_rate_rad_s if m.max_gimbal_rate_rad_s is not None else np.radians(
             m.max_gimbal_rate_deg_s)
         delta0 = None if initial is None else initial.actuator_states.get("delta")
-        extra = {} if delta0 is None else {"initial_gimbal_rad": np.asarray(delta0)}
+        extra = {} if delta0 is None else {"gimbal_angles_rad": np.asarray(delta0)}
         if m.preset == "pyramid4":
             kw = {} if m.skew_angle_deg is None else {"beta_rad": np.radians(m.skew_angle_deg)}
             spec = CMGArraySpec.pyramid4(rotor_momentum_Nms=m.rotor_momentum_Nms,
@@ -348,7 +347,7 @@ def _actuator(m, initial: BoundaryCondition | None = None) -> ActuatorSet:
         kw = dict(max_thrust_N=m.max_thrust_N, isp_s=m.isp_s,
                   min_impulse_bit_Ns=m.min_impulse_bit_Ns)
         if m.com_m is not None:
-            kw["com_B"] = m.com_m
+            kw["com_m"] = m.com_m
         if m.preset == "couples12":
             return ActuatorSet(ThrusterArraySpec.couples12(m.arm_m, **kw))
         return ActuatorSet(ThrusterArraySpec(_columns(m.positions_m), _columns(m.directions_B),

@@ -409,7 +409,7 @@ def make_loop(sc: SimulationScenario, solution=None):
     guidance = _guidance(sc)
     wheels = _spec(sc.problem, WheelArraySpec)
     mtq = _spec(sc.problem, MagnetorquerArraySpec)
-    J = np.asarray(sc.problem.body.inertia_B, dtype=float)
+    J = np.asarray(sc.problem.body.inertia_kg_m2, dtype=float)
     ctrls = []
     if c.type == "pd":
         ctrls.append(C.MRPFeedback(c.pd.K_Nm, c.pd.P_Nms, Ki=c.pd.Ki_per_s,

@@ -40,7 +40,7 @@ class CMGAllocator:
             raise SpecError(f"expected a CMGArraySpec, got {type(spec).__name__}", field="spec")
         self.spec = spec
         r = spec.max_gimbal_rate_rad_s
-        self.qp = QPAllocator(-spec.jacobian(spec.initial_gimbal_rad), -r, r, weights=weights,
+        self.qp = QPAllocator(-spec.jacobian(spec.gimbal_angles_rad), -r, r, weights=weights,
                               saturation=saturation, **qp_options)
 
     def allocate(self, torque_B, delta) -> AllocationResult:

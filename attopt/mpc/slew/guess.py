@@ -41,7 +41,7 @@ def _body_torque_limits(problem, plant=None):
     plant = plant or problem.plant()
     x0 = initial_state(problem, plant)
     G, _ = _torque_map(plant)(x0, np.zeros(plant.n_u), 0.0)
-    JG = problem.body.inertia_B @ np.asarray(G)
+    JG = problem.body.inertia_kg_m2 @ np.asarray(G)
     lo, up = plant.u_layout.lower, plant.u_layout.upper
     half = np.where(np.isfinite(up - lo), 0.5 * (up - lo), 0.0)
     return np.abs(JG) @ half
@@ -60,7 +60,7 @@ def eigenaxis_time(problem, torque_limit_B=None) -> float:
     axis, theta = quat_to_axis_angle(quat_error(q0, qf))
     lim = _body_torque_limits(problem) if torque_limit_B is None else np.asarray(torque_limit_B)
     lim = np.maximum(lim, 1e-12)
-    Je = problem.body.inertia_B @ axis
+    Je = problem.body.inertia_kg_m2 @ axis
     with np.errstate(divide="ignore"):
         ratios = np.where(np.abs(Je) > 1e-12, lim / np.abs(Je), np.inf)
     alpha = float(np.min(ratios)) if np.any(lim > 0) else 1.0
