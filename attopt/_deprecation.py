@@ -10,6 +10,7 @@ constructor keyword and the old attribute both still work and both raise a
 from __future__ import annotations
 
 import functools
+import sys
 import warnings
 
 from attopt.errors import SpecError
@@ -36,7 +37,7 @@ def renamed_fields(cls, renames: dict[str, str]):
                     raise SpecError(f"{name}: give {new} only ({old} is its deprecated name)",
                                     field=old)
                 warnings.warn(f"{name}({old}=...) is deprecated; use {new}",
-                              DeprecationWarning, stacklevel=2)
+                              DeprecationWarning, stacklevel=_outside(cls.__module__))
                 kwargs[new] = kwargs.pop(old)
         init(self, *args, **kwargs)
 
@@ -44,6 +45,16 @@ def renamed_fields(cls, renames: dict[str, str]):
     for old, new in renames.items():
         setattr(cls, old, _deprecated_attribute(name, old, new))
     return cls
+
+
+def _outside(module: str) -> int:
+    """The ``stacklevel`` of the first caller outside ``module`` (the warning then points at
+    the user's line also when a preset such as ``ThrusterArraySpec.couples12(..., com_B=...)``
+    passed the old keyword on, and is shown by Python's default filters)."""
+    frame, level = sys._getframe(2), 2  # the caller of the wrapper
+    while frame is not None and frame.f_globals.get("__name__") == module:
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 def _deprecated_attribute(cls_name: str, old: str, new: str) -> property:

@@ -146,3 +146,20 @@ def test_loader_names_the_yaml_key_of_a_renamed_field():
         problem_from_dict(_doc({"type": "thrusters", "positions_m": [[0, 0, 0]] * 2,
                                 "directions_B": [[1, 0, 0], [0, 1, 0]], "max_thrust_N": 1.0}))
     assert e.value.field == "actuators[0].positions_m"
+
+
+def test_old_names_through_the_presets_warn_at_the_callers_line():
+    """A preset passing an old keyword on (``couples12(..., com_B=...)``) still warns, and the
+    warning points at the caller's file (so Python's default filters show it)."""
+    with pytest.warns(DeprecationWarning, match="com_B") as rec:
+        t = ThrusterArraySpec.couples12(0.5, 1.0, com_B=[0, 0, 0.1])
+    assert rec[0].filename == __file__
+    assert t == _quiet(ThrusterArraySpec.couples12, 0.5, 1.0, com_m=[0, 0, 0.1])
+    with pytest.warns(DeprecationWarning, match="initial_gimbal_rad") as rec:
+        c = CMGArraySpec.pyramid4(rotor_momentum_Nms=5.0, max_gimbal_rate_rad_s=0.5,
+                                  initial_gimbal_rad=_D0)
+    assert rec[0].filename == __file__ and np.allclose(c.gimbal_angles_rad, _D0)
+    with pytest.warns(DeprecationWarning, match="spin_inertia_kgm2") as rec:
+        w = WheelArraySpec.pyramid4(spin_inertia_kgm2=0.01, max_torque_Nm=0.1,
+                                    max_momentum_Nms=1.0)
+    assert rec[0].filename == __file__ and np.allclose(w.spin_inertia_kg_m2, 0.01)
