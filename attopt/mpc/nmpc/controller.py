@@ -39,12 +39,7 @@ def _finite(a) -> bool:
     return math.isfinite(a.sum()) or bool(np.isfinite(a).all())
 
 
-def _shifted(A):
-    """``A`` advanced by one node, the last row repeated (``concatenate((A[1:], A[-1:]))``)."""
-    B = np.empty_like(A)
-    B[:-1] = A[1:]
-    B[-1] = A[-1]
-    return B
+_F8 = np.dtype(np.float64)
 
 
 class NMPC:
@@ -100,6 +95,10 @@ class NMPC:
         self._is_gn = spec.solver is NMPCSolver.SQP_GAUSS_NEWTON
         self._qtol = spec.quaternion_tolerance
         self._shift_ws = getattr(self._engine or self._nlp, "shift_warm_start", None)
+        # row indices of the shift by one node, last row repeated (X: N+1 rows, U and S: N)
+        N = self._N
+        self._next_x = np.append(np.arange(1, N + 1), N)
+        self._next_u = np.append(np.arange(1, N), N - 1)
         self.set_reference(reference)
         self.reset()
 
@@ -255,9 +254,9 @@ class NMPC:
     # ------------------------------------------------------------------ helpers
     def _accept(self, t_s, X, U, S, status, detail, it, kkt, tp, tf):
         u = np.minimum(np.maximum(U[0], self._u_lo), self._u_up)  # np.clip, minus its wrapper
-        u.flags.writeable = False  # fresh arrays, now owned by the result and the plan
-        X.flags.writeable = False
-        U.flags.writeable = False
+        u.setflags(write=False)  # fresh arrays, now owned by the result and the plan
+        X.setflags(write=False)
+        U.setflags(write=False)
         self._plan = (t_s, X, U, S)
         self._consecutive = 0
         self._set_shifted(X, U, S, t_s)
@@ -268,9 +267,9 @@ class NMPC:
         shift = self._shift_ws
         if shift is not None:
             shift()
-        self._Xbar = _shifted(X)
-        self._Ubar = _shifted(U)
-        self._Sbar = _shifted(S) if S.size else S
+        self._Xbar = X.take(self._next_x, 0)  # = concatenate((X[1:], X[-1:])), one fresh copy
+        self._Ubar = U.take(self._next_u, 0)
+        self._Sbar = S.take(self._next_u, 0) if S.size else S
         self._t_next = t_s + self._dt
         self._data = None
 
@@ -345,7 +344,7 @@ class NMPC:
         return x
 
     def _check_state(self, x):
-        if type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 1:
+        if type(x) is np.ndarray and x.dtype == _F8 and x.ndim == 1:
             x = x.copy()  # the common case: a float vector (own copy, normalised below)
         else:
             try:
