@@ -248,8 +248,9 @@ def _interval_function(problem, plant, d, M, margins, sx, su):
             path_state(x, tk + (m + 1) * h / M)
         xend = xs[-1]
     defects.append((Xn - xend) / DX)
-    for c in plant.constraints:
-        add_path(c.fn(Xk, Uk, tk), np.array(c.lower), np.array(c.upper))
+    for c in plant.constraints:   # input-dependent ones: state-only ones come with path_state
+        if c.needs_inputs:
+            add_path(c.fn(Xk, Uk, tk), np.array(c.lower), np.array(c.upper))
     path_state(Xk, tk, rates=False)  # left node (node rates are box bounds)
     energy = h * plant.effort(Xk, Uk)
     F = ca.Function("interval", [Xk_s, Xc_s, Uk_s, tk, h, Xn_s],
