@@ -293,11 +293,11 @@ class DenseEngine:
         st = m.settings
         st["primal_tol"], st["iter_limit"] = 1e-10, self.iter_limit
         m.settings = st
-        self._model = (id(data), rows, m, sense, flag)
+        self._model = (data, rows, m, sense, flag)  # the object, not id(): ids are reused
 
     def _solve(self, data, g, lbA, ubA):
         if self.backend is QPBackend.DAQP:
-            if self._model is None or self._model[0] != id(data):
+            if self._model is None or self._model[0] is not data:
                 self._load(data, self._screen(data))
             it = 0
             for attempt in range(3):
