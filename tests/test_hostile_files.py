@@ -167,7 +167,10 @@ def _get(doc, parts):
 
 def _check_refusal(err: SpecError, source: str, doc):
     text = str(err)
-    assert len(text) < MAX_MESSAGE, f"message too long ({len(text)}): {text[:400]}"
+    # the budget is for what attopt says, not for the path of the user's file (CI clones the
+    # repository into a folder of any length)
+    said = text.replace(source, "<file>")
+    assert len(said) < MAX_MESSAGE, f"message too long ({len(said)}): {text[:400]}"
     assert "Traceback" not in text
     assert source in text
     if err.field and err.field != "<top level>":
@@ -455,7 +458,8 @@ def test_cli_exit_2_short_message_nothing_written(tmp_path, text, command):
     assert r.returncode == 2, r.stderr[-500:]
     assert "Traceback" not in r.stderr and "Warning" not in r.stderr
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and len(lines[0]) < MAX_MESSAGE, r.stderr[:500]
+    assert len(lines) == 1 and len(lines[0].replace(str(f), "<file>")) < MAX_MESSAGE, \
+        r.stderr[:500]
     assert str(f) in lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == before
 
@@ -469,7 +473,8 @@ def test_cli_estimate_refuses_hostile_scenario(tmp_path):
     r = _cli(["estimate", str(f)], tmp_path)
     assert r.returncode == 2, r.stderr[-500:]
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "duration_s" in lines[0] and len(lines[0]) < MAX_MESSAGE
+    assert len(lines) == 1 and "duration_s" in lines[0]
+    assert len(lines[0].replace(str(f), "<file>")) < MAX_MESSAGE
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
 
 

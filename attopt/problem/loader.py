@@ -121,6 +121,8 @@ def format_validation_error(err: ValidationError, root: type, source: str) -> Sp
         else:
             field = _loc_to_path(clean) or "<top level>"
             text = e["msg"].removeprefix("Value error, ")
+            if e["type"] in ("model_type", "dict_type"):   # pydantic's wording is long
+                text = "expected a mapping of keys"
             got = e.get("input")
             msg = text if e["type"] == "value_error" else f"{text} (got {excerpt(got)})"
             if e["type"] == "union_tag_invalid":
