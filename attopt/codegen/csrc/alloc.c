@@ -50,26 +50,22 @@ static void apply_M(const alloc_config *c, const at_real *u, at_real a[3])
     }
 }
 
-/* minimum effort 1/2 u'Wu with M u = target, lo <= u <= hi */
-static int effort_qp(const alloc_config *c, const at_real target[3], const at_real *lo,
-                     const at_real *hi, at_real *u, alloc_info *info)
+/* solve min 1/2 u'Hu + g'u s.t. Aeq u = beq (meq rows, 0 for none), lo <= u <= hi with the
+ * workspace in al_H/al_work/al_iwork; adds the QP iterations to info, returns the QP status */
+static int box_qp(const alloc_config *c, const at_real *g, const at_real *Aeq,
+                  const at_real *beq, int meq, const at_real *lo, const at_real *hi, at_real *u,
+                  alloc_info *info)
 {
     aqp_problem P;
     aqp_info qi;
     aqp_settings set = aqp_default_settings(c->n, 0);
-    at_real g[ALLOC_NMAX];
-    int i, j;
-    for (i = 0; i < c->n; ++i) {
-        g[i] = AT_LIT(0.0);
-        for (j = 0; j < c->n; ++j) al_H[i * c->n + j] = i == j ? c->w[i] : AT_LIT(0.0);
-    }
     P.n = c->n;
-    P.meq = 3;
+    P.meq = meq;
     P.m = 0;
     P.H = al_H;
     P.g = g;
-    P.Aeq = c->M;
-    P.beq = target;
+    P.Aeq = Aeq;
+    P.beq = beq;
     P.lbx = lo;
     P.ubx = hi;
     P.A = 0;
@@ -81,14 +77,24 @@ static int effort_qp(const alloc_config *c, const at_real target[3], const at_re
     return qi.status;
 }
 
+/* minimum effort 1/2 u'Wu with M u = target, lo <= u <= hi */
+static int effort_qp(const alloc_config *c, const at_real target[3], const at_real *lo,
+                     const at_real *hi, at_real *u, alloc_info *info)
+{
+    at_real g[ALLOC_NMAX];
+    int i, j;
+    for (i = 0; i < c->n; ++i) {
+        g[i] = AT_LIT(0.0);
+        for (j = 0; j < c->n; ++j) al_H[i * c->n + j] = i == j ? c->w[i] : AT_LIT(0.0);
+    }
+    return box_qp(c, g, c->M, target, 3, lo, hi, u, info);
+}
+
 /* least torque error: min rho/2 |M u - T|^2 + 1e-9 cs/2 u'Wu within the limits, then the least
  * effort giving exactly the torque found */
 static int least_error(const alloc_config *c, const at_real T[3], const at_real *lo,
                        const at_real *hi, at_real *u, alloc_info *info)
 {
-    aqp_problem P;
-    aqp_info qi;
-    aqp_settings set = aqp_default_settings(c->n, 0);
     at_real g[ALLOC_NMAX], a[3], rho, cs = AT_LIT(0.0);
     int i, j, k;
     rho = AT_LIT(1.0) / (c->range * c->range);
@@ -104,22 +110,10 @@ static int least_error(const alloc_config *c, const at_real T[3], const at_real 
         for (k = 0; k < 3; ++k) gi += c->M[k * c->n + i] * T[k];
         g[i] = -rho * gi;
     }
-    P.n = c->n;
-    P.meq = 0;
-    P.m = 0;
-    P.H = al_H;
-    P.g = g;
-    P.Aeq = 0;
-    P.beq = 0;
-    P.lbx = lo;
-    P.ubx = hi;
-    P.A = 0;
-    P.lbA = 0;
-    P.ubA = 0;
-    aqp_solve(&P, &set, u, al_work, al_iwork, &qi);
-    info->qp_iterations += qi.iterations;
-    info->qp_status = qi.status;
-    if (qi.status != AQP_OK) return qi.status;
+    {
+        int st = box_qp(c, g, 0, 0, 0, lo, hi, u, info);
+        if (st != AQP_OK) return st;
+    }
     apply_M(c, u, a);
     {
         at_real u2[ALLOC_NMAX];
