@@ -13,6 +13,7 @@ import sys
 
 from attopt.campaign import execute, load_campaign, reproduce
 from attopt.campaign.engine import WorkerLost
+from attopt.cli.common import add_result_options
 from attopt.errors import SpecError
 from attopt.io import default_output_dir
 
@@ -50,7 +51,7 @@ def register(sub):
     p.add_argument("--force", action="store_true",
                    help="discard a results folder holding another campaign (with --run: "
                         "replace a non-empty folder atomically)")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    add_result_options(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 

@@ -75,6 +75,17 @@ def add_output_options(parser, *, default_help: str = "results/<sanitised name>"
                              "until the new one is complete)")
 
 
+def add_result_options(parser, *, json: bool = False, animate: str | None = None):
+    """Add the result options shared by the commands: ``--no-plots``, and where the command
+    has them ``--json`` (summary on stdout) and ``--animate`` (with ``animate`` as its help)."""
+    if json:
+        parser.add_argument("--json", action="store_true",
+                            help="print the summary as JSON on stdout")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    if animate is not None:
+        parser.add_argument("--animate", action="store_true", help=animate)
+
+
 def output_dir(args, name=None, *, option: str = "--out") -> Path:
     """The checked output folder of a command: ``args.out``, else
     ``results/<sanitised name>``. Raises :class:`~attopt.errors.SpecError` naming ``option``

@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import time
 
-from attopt.cli.common import add_output_options, output_dir
+from attopt.cli.common import add_output_options, add_result_options, output_dir
 from attopt.scenario import load_scenario, run_scenario, write_outputs
 
 _log = logging.getLogger("attopt.cli.estimate")
@@ -22,7 +22,7 @@ def register(sub):
                        description=__doc__.split("\n\n")[0])
     p.add_argument("file", help="scenario YAML file (see problems/estimation_*.yaml)")
     add_output_options(p, default_help="results/<sanitised scenario name>")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    add_result_options(p)
     p.set_defaults(func=run)
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 import sys
 
-from attopt.cli.common import add_output_options, output_dir
+from attopt.cli.common import add_output_options, add_result_options, output_dir
 from attopt.io import jsonable
 
 
@@ -31,11 +31,9 @@ def register(sub):
     p.add_argument("file", help="closed-loop scenario YAML (docs/scenario-schema.md; "
                                 "problems/sim_*.yaml)")
     add_output_options(p, default_help="results/<sanitised scenario name>")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.add_argument("--animate", action="store_true",
-                   help="also write animation.mp4 (ffmpeg) or animation.gif (pillow): the body "
-                        "axes on the sky map with the pointing error, rates and actuators")
+    add_result_options(p, json=True, animate="also write animation.mp4 (ffmpeg) or "
+                       "animation.gif (pillow): the body axes on the sky map with the pointing "
+                       "error, rates and actuators")
     p.add_argument("--campaign", help="campaign YAML whose nominal is FILE: fly its run --run I "
                                       "(bit-identical to the campaign's run)")
     p.add_argument("--run", type=int, help="run index of --campaign")

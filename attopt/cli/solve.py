@@ -20,7 +20,7 @@ import json
 import logging
 import sys
 
-from attopt.cli.common import add_output_options, output_dir
+from attopt.cli.common import add_output_options, add_result_options, output_dir
 from attopt.errors import SolverFailed, VerificationFailed
 from attopt.io import atomic_output_dir, jsonable, write_json
 
@@ -33,11 +33,8 @@ def register(sub):
                        description=__doc__.split("\n\n")[0])
     p.add_argument("file", help="problem YAML file (docs/problem-schema.md)")
     add_output_options(p, default_help="results/<sanitised problem name>")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.add_argument("--animate", action="store_true",
-                   help="also write an animation of the manoeuvre (MP4 with ffmpeg, else GIF "
-                        "with pillow)")
+    add_result_options(p, json=True, animate="also write an animation of the manoeuvre (MP4 "
+                                             "with ffmpeg, else GIF with pillow)")
     p.set_defaults(func=run)
 
 
