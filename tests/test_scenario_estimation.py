@@ -1,5 +1,4 @@
 """Estimation scenarios: strict loading, the run, outputs and the `attopt estimate` command."""
-import copy
 import json
 from pathlib import Path
 
@@ -8,6 +7,7 @@ import pytest
 import yaml
 
 from attopt.cli import main
+from yaml_variants import variant
 from attopt.dynamics.quaternion import quat_rotate_to_inertial
 from attopt.errors import SpecError
 from attopt.scenario import (load_scenario, run_scenario, scenario_from_dict, truth_attitude,
@@ -22,20 +22,6 @@ SHIPPED = ROOT / "problems" / "estimation_leo_slew.yaml"
 def base():
     with open(SHIPPED) as fh:
         return yaml.safe_load(fh)
-
-
-def variant(base, **changes):
-    d = copy.deepcopy(base)
-    for path, value in changes.items():
-        node = d
-        keys = path.split("__")
-        for k in keys[:-1]:
-            node = node[k]
-        if value is None:
-            node.pop(keys[-1], None)
-        else:
-            node[keys[-1]] = value
-    return d
 
 
 @pytest.fixture(scope="module")

@@ -18,6 +18,7 @@ import pytest
 import yaml
 
 from attopt.cli import main
+from yaml_variants import variant
 from attopt.dynamics.quaternion import quat_conj, quat_from_axis_angle, quat_mul
 from attopt.errors import SpecError
 from attopt.estimation.analytic import farrenkopf_steady_state
@@ -35,20 +36,6 @@ ARCSEC = np.pi / 180 / 3600
 def _load(name):
     with open(PROBLEMS / name) as fh:
         return yaml.safe_load(fh)
-
-
-def variant(d, **changes):
-    d = copy.deepcopy(d)
-    for path, value in changes.items():
-        node = d
-        keys = path.split("__")
-        for k in keys[:-1]:
-            node = node[int(k)] if isinstance(node, list) else node[k]
-        if value is None:
-            node.pop(keys[-1], None)
-        else:
-            node[keys[-1]] = value
-    return d
 
 
 @pytest.fixture(scope="module")
