@@ -33,7 +33,7 @@ from attopt.codegen.emit import (arm_tools, build_cortex_m7, build_host, build_m
                                  run_qemu_system)
 from attopt.estimation.mekf import MEKFConfig
 from attopt.mpc.allocation import WheelAllocator
-from attopt.mpc.nmpc import NMPC, AttitudeReference, NMPCSolver
+from attopt.mpc.nmpc import NMPC, AttitudeReference, NMPCSolver, QPBackend
 from attopt.mpc.nmpc.b2 import B2_STEPS, b2_plant, b2_spec, b2_target
 
 HERE = Path(__file__).resolve().parent
@@ -112,7 +112,8 @@ def main(argv=None):
     for name, make, rep in [
             ("Python NMPC, backend='c'", lambda: bn._Attopt(NMPCSolver.RTI, backend="c"),
              a.repeat),
-            ("Python NMPC, RTI / DAQP", lambda: bn._Attopt(NMPCSolver.RTI), a.repeat),
+            ("Python NMPC, RTI / DAQP", lambda: bn._Attopt(NMPCSolver.RTI, qp=QPBackend.DAQP),
+             a.repeat),
             ("Python NMPC, SQP-GN (converged)",
              lambda: bn._Attopt(NMPCSolver.SQP_GAUSS_NEWTON), 1)] + (
             [] if a.skip_dompc else [("do-mpc (IPOPT, same model)", bn._DoMPC, 1)]):

@@ -5,8 +5,9 @@ with the exact Hessian, IPOPT) and do-mpc on the identical problem, in the same 
 (the B2 plant's RK4 step, one step per 0.5 s interval, built from the same ``Plant``), horizon,
 weights, bounds and closed loop (plant: the same model integrated by RK4 with 10 substeps per
 interval, zero-order hold, 120 steps from rest at identity to 60 deg about [1, 1, 1]/sqrt(3)).
-Any engine registered with :func:`attopt.mpc.nmpc.register_backend` (e.g. the generated C, "c")
-is run too.
+The default QP backend (``auto``: the generated C engine where a C compiler is found, else DAQP)
+is run beside each explicit one, and the full generated-C controller step; any engine registered
+by another package with :func:`attopt.mpc.nmpc.register_backend` is run too.
 
 Figures per option: per-step wall time of ``step`` (median / p99 / max / min, us; on a shared
 machine the minimum is the closest to an idle machine's typical step) and process CPU time
@@ -39,10 +40,12 @@ DT = 0.5
 
 
 class _Attopt:
-    def __init__(self, solver, backend=None, qp=QPBackend.DAQP):
+    def __init__(self, solver, backend=None, qp=QPBackend.AUTO):
         self.plant = b2_plant()
         self.ctl = NMPC(self.plant, b2_spec(solver=solver, qp_backend=qp),
                         AttitudeReference(b2_target()), backend=backend)
+        used = self.ctl.qp_backend
+        self.engine = getattr(used, "value", used)  # what AUTO resolved to (None: no QP)
 
     def reset(self):
         self.ctl.reset()
@@ -179,27 +182,28 @@ def main(argv=None):
     ap.add_argument("--skip-dompc", action="store_true")
     ap.add_argument("--quick", action="store_true", help="RTI/DAQP, SQP-GN and do-mpc only")
     a = ap.parse_args(argv)
-    options = [("RTI / DAQP (default)", lambda: _Attopt(NMPCSolver.RTI), a.repeat),
-               ("RTI / qpsolvers-DAQP", lambda: _Attopt(NMPCSolver.RTI, qp=QPBackend.QPSOLVERS),
-                a.repeat),
-               ("RTI / HPIPM", lambda: _Attopt(NMPCSolver.RTI, qp=QPBackend.HPIPM), 1),
-               ("RTI / OSQP", lambda: _Attopt(NMPCSolver.RTI, qp=QPBackend.OSQP), 1),
-               ("SQP Gauss-Newton / DAQP", lambda: _Attopt(NMPCSolver.SQP_GAUSS_NEWTON),
-                a.repeat),
-               ("SQP Gauss-Newton / HPIPM",
-                lambda: _Attopt(NMPCSolver.SQP_GAUSS_NEWTON, qp=QPBackend.HPIPM), 1),
+    rti, gn = NMPCSolver.RTI, NMPCSolver.SQP_GAUSS_NEWTON
+    options = [("RTI / default", lambda: _Attopt(rti), a.repeat),
+               ("RTI / DAQP", lambda: _Attopt(rti, qp=QPBackend.DAQP), a.repeat),
+               ("RTI / qpsolvers-DAQP", lambda: _Attopt(rti, qp=QPBackend.QPSOLVERS), a.repeat),
+               ("RTI / HPIPM", lambda: _Attopt(rti, qp=QPBackend.HPIPM), 1),
+               ("RTI / OSQP", lambda: _Attopt(rti, qp=QPBackend.OSQP), 1),
+               ("SQP Gauss-Newton / default", lambda: _Attopt(gn), a.repeat),
+               ("SQP Gauss-Newton / DAQP", lambda: _Attopt(gn, qp=QPBackend.DAQP), a.repeat),
+               ("SQP Gauss-Newton / HPIPM", lambda: _Attopt(gn, qp=QPBackend.HPIPM), 1),
                ("sqpmethod exact Hessian", lambda: _Attopt(NMPCSolver.SQP_EXACT), 1),
                ("IPOPT", lambda: _Attopt(NMPCSolver.IPOPT), 1)]
-    try:  # the generated C (codegen issue): registers backend "c" when importable
+    try:  # the generated C controller step (codegen issue), controller logic in C too
         import attopt.codegen.nmpc_backend  # noqa: F401
         options.append(("generated C, full step", _FullC, a.repeat))
     except Exception as err:  # noqa: BLE001 - optional part of the benchmark
         print(f"  (generated C not available: {err})")
-    for name in sorted(BACKENDS):
+    builtin = {b.value for b in QPBackend}
+    for name in sorted(set(BACKENDS) - builtin):  # engines registered by other packages
         options.append((f"RTI / {name} (registered)",
-                        lambda name=name: _Attopt(NMPCSolver.RTI, backend=name), a.repeat))
+                        lambda name=name: _Attopt(rti, backend=name), a.repeat))
     if a.quick:
-        options = [options[0], options[4]]
+        options = [options[0], options[1], options[5]]
     if not a.skip_dompc:
         options.append(("do-mpc (IPOPT, same model)", _DoMPC, 1))
     rows = []
@@ -208,6 +212,8 @@ def main(argv=None):
         t0 = time.perf_counter()
         ctl = make()
         build = time.perf_counter() - t0
+        if name.endswith("/ default"):
+            name = f"{name} = {ctl.engine}"
         r = closed_loop(ctl, rep)
         r["name"], r["build_s"], r["runs"] = name, build, rep
         rows.append(r)
@@ -231,11 +237,13 @@ def main(argv=None):
               f"{r['prep_median_us']:8.0f} {r['iters_mean']:7.2f} {r['final_err_deg']:9.2e} "
               f"{r['settle_s']:8.2f} {r['energy']:10.6f} {r['hmax']:8.4f} {r['fallbacks']:3d} "
               f"{sp:8.1f}")
-    conv = next(r for r in rows if r["name"].startswith("SQP Gauss-Newton / DAQP"))
+    conv = next(r for r in rows if r["name"].startswith("SQP Gauss-Newton / default"))
     rti = rows[0]
     print(f"\nRTI vs converged: settle {rti['settle_s']:.2f} s vs {conv['settle_s']:.2f} s "
           f"(|diff| {abs(rti['settle_s'] - conv['settle_s']):.2f} s, target <= 0.1 s); "
           f"sum|u|^2 dt rel. diff {abs(rti['energy'] / conv['energy'] - 1):.2e} (target <= 1e-3)")
+    print(f"Default QP backend (qp_backend: auto): {rows[0]['name'].split('= ')[-1]} "
+          "(C where a compiler is found, else DAQP)")
     print("Targets: RTI median <= 400 us and p99 <= 1 ms; converged SQP median <= 1.5 ms; "
           ">= 20x faster than do-mpc (reference: converged settle ~20.15 s, sum|u|^2 dt ~0.578)")
     return rows

@@ -13,4 +13,4 @@ weights:
   terminal_rate: 100
 solver:
   type: rti
-  qp_backend: daqp
+  qp_backend: auto     # generated C where a compiler is found, else daqp

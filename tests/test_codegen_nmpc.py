@@ -1,15 +1,14 @@
 """The generated C RTI step equals the Python NMPC (issue 7's maths, rti.py docstring)."""
-import shutil
-
 import numpy as np
 import pytest
 
 from attopt.dynamics.integrators import rk4_step_function
 from attopt.errors import NonFiniteError, SpecError
-from attopt.mpc.nmpc import NMPC, AttitudeReference, Fallback, StepStatus
+from attopt.mpc.nmpc import NMPC, AttitudeReference, Fallback, QPBackend, StepStatus
+from attopt.mpc.nmpc.compiled import have_compiler
 from attopt.mpc.nmpc.b2 import B2_PLANT_SUBSTEPS, B2_STEPS, b2_plant, b2_spec, b2_target
 
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+pytestmark = pytest.mark.skipif(not have_compiler(),
                                 reason="no C compiler (apt-get install gcc)")
 
 
@@ -43,8 +42,9 @@ def test_b2_closed_loop_c_backend_and_c_step_equal_python(b2):
     from attopt.codegen.nmpc_backend import CController
     plant, truth = b2
     ref = AttitudeReference(b2_target())
-    py = NMPC(plant, b2_spec(), ref)
+    py = NMPC(plant, b2_spec(qp_backend=QPBackend.DAQP), ref)
     cb = NMPC(plant, b2_spec(), ref, backend="c")
+    assert py.qp_backend is QPBackend.DAQP and cb.qp_backend is QPBackend.C
     cc = CController(py)
     statuses = []
 
@@ -139,7 +139,7 @@ def test_float_build_b2_loop_within_stated_tolerance(b2):
     from attopt.mpc.nmpc.formulation import build_formulation
     plant, truth = b2
     spec, ref = b2_spec(), AttitudeReference(b2_target())
-    py = NMPC(plant, spec, ref)
+    py = NMPC(plant, b2_spec(qp_backend=QPBackend.DAQP), ref)
     fl = NMPC(plant, spec, ref, backend=CEngine(build_formulation(plant, spec), spec,
                                                  float32=True))
     U, X = _loop([lambda t, x: py.step(t, x).u, lambda t, x: fl.step(t, x).u], truth,
@@ -164,7 +164,7 @@ def test_rate_limit_and_keep_out_rows_c_backend_equal_python(b2):
     cone = KeepOutCone([0.0, 0.0, 1.0], [0.0, 1.0, 0.0], np.deg2rad(20.0), name="side")
     spec = dataclasses.replace(b2_spec(), max_rate_rad_s=wmax, keep_out=(cone,))
     ref = AttitudeReference(b2_target())
-    py = NMPC(plant, spec, ref)
+    py = NMPC(plant, dataclasses.replace(spec, qp_backend=QPBackend.DAQP), ref)
     cb = NMPC(plant, spec, ref, backend="c")
     hdr = nmpc_sources(py.formulation, spec=spec)["nmpc_problem.h"]
     assert "#define NMPC_NGS 11" in hdr and "#define NMPC_NS 1" in hdr

@@ -246,7 +246,7 @@ def test_working_set_guess_solves_the_qp_or_is_refused():
     wheels = WheelArraySpec(axes_B=B2_AXES, spin_inertia_kg_m2=0.01, max_torque_Nm=0.1,
                             max_momentum_Nms=0.25)
     plant = assemble_plant(RigidBodySpec(B2_INERTIA), [wheel_part(wheels)])
-    spec = dataclasses.replace(b2_spec(), horizon_intervals=10)
+    spec = dataclasses.replace(b2_spec(), horizon_intervals=10, qp_backend=QPBackend.DAQP)
     ctl = NMPC(plant, spec, AttitudeReference(b2_target()))
     ref_eng = make_engine(ctl.formulation, spec, QPBackend.QPSOLVERS)
     eng = ctl.backend

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from attopt.dynamics.integrators import rk4_step_function
-from attopt.mpc.nmpc import AttitudeReference, KeepOutCone, NMPC, NMPCSpec
+from attopt.mpc.nmpc import AttitudeReference, KeepOutCone, NMPC, NMPCSpec, QPBackend
 from attopt.mpc.nmpc.b2 import b2_plant, b2_spec, b2_target
 
 
@@ -14,7 +14,8 @@ from attopt.mpc.nmpc.b2 import b2_plant, b2_spec, b2_target
 def ctl():
     cone = KeepOutCone([0, 0, 1], [0.3, 0.1, 1.0], np.deg2rad(20.0), name="sun")
     spec = dataclasses.replace(b2_spec(), horizon_intervals=6, keep_out=(cone,),
-                               max_rate_rad_s=0.05, rk4_substeps=2)
+                               max_rate_rad_s=0.05, rk4_substeps=2,
+                               qp_backend=QPBackend.DAQP)  # the Python condensing and QP
     return NMPC(b2_plant(), spec, AttitudeReference(b2_target()))
 
 

@@ -6,7 +6,7 @@ import daqp
 import numpy as np
 
 from attopt.dynamics.integrators import rk4_step_function
-from attopt.mpc.nmpc import NMPC, AttitudeReference, NMPCSolver
+from attopt.mpc.nmpc import NMPC, AttitudeReference, NMPCSolver, QPBackend
 from attopt.mpc.nmpc.b2 import B2_PLANT_SUBSTEPS, b2_plant, b2_spec, b2_target
 
 
@@ -26,7 +26,7 @@ def _independent(data, dx0):
 
 
 def test_every_qp_step_is_the_solution_of_its_own_qp():
-    plant, spec = b2_plant(), b2_spec(solver=NMPCSolver.RTI)
+    plant, spec = b2_plant(), b2_spec(solver=NMPCSolver.RTI, qp_backend=QPBackend.DAQP)
     ctl = NMPC(plant, spec, AttitudeReference(b2_target()))
     eng = ctl.backend
     N, nu = spec.horizon_intervals, plant.n_u

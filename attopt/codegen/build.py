@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import shutil
 import subprocess
 import tempfile
 from pathlib import Path
@@ -32,11 +31,13 @@ SANITIZE_FLAGS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all",
 
 
 def find_cc(cc: str | None = None) -> str:
-    """Path of the C compiler (``cc`` or ``gcc`` on PATH unless given)."""
+    """Path of the C compiler: ``cc`` when given, else
+    :func:`attopt.mpc.nmpc.compiled.find_compiler` (``$CC``, cc, gcc or clang on PATH)."""
     from attopt.codegen import CodegenError
-    found = cc or shutil.which("cc") or shutil.which("gcc")
+    from attopt.mpc.nmpc.compiled import find_compiler
+    found = cc or find_compiler()
     if found is None:
-        raise CodegenError("no C compiler (cc/gcc) found on PATH")
+        raise CodegenError("no C compiler ($CC, cc, gcc or clang) found on PATH")
     return found
 
 

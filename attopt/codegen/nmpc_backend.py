@@ -26,7 +26,7 @@ from attopt.codegen.build import CSRC, compile_library
 from attopt.codegen.nmpc_c import nmpc_sources
 from attopt.errors import NonFiniteError
 
-__all__ = ["CEngine", "CController", "build_nmpc_library", "StepStatusC"]
+__all__ = ["CEngine", "CController", "build_nmpc_library", "load_nmpc_library", "StepStatusC"]
 
 _STATUS = {0: "solved", 1: "qp_failed", 2: "nonfinite", 3: "bad_state"}
 _FALLBACK = {0: "none", 1: "shifted_plan", 2: "safe_law"}
@@ -55,17 +55,26 @@ def build_nmpc_library(form, spec, *, safe_law=None, x_ref=None, u_ref=None,
     return private
 
 
+def load_nmpc_library(form, spec, **kw) -> ctypes.CDLL:
+    """:func:`build_nmpc_library` in a temporary folder, loaded, the folder removed (the loaded
+    copy keeps its own static state; nothing is left behind per controller)."""
+    with tempfile.TemporaryDirectory(prefix="attopt_nmpc_", ignore_cleanup_errors=True) as tmp:
+        return ctypes.CDLL(str(build_nmpc_library(form, spec, out_dir=tmp, **kw)))
+
+
 class CEngine:
     """The C preparation + feedback as an NMPC QP engine (module docstring)."""
 
     def __init__(self, form, spec, *, float32: bool = False):
         from attopt.mpc.nmpc.qp import QPStep
+        from attopt.mpc.nmpc.spec import QPBackend
+        self.backend = QPBackend.C
         self._QPStep = QPStep
         self.form = form
         self.float32 = bool(float32)
         self._dt = np.float32 if float32 else np.float64
         self._real = ctypes.c_float if float32 else ctypes.c_double
-        self._lib = ctypes.CDLL(str(build_nmpc_library(form, spec, float32=float32)))
+        self._lib = load_nmpc_library(form, spec, float32=float32)
         vp = ctypes.c_void_p
         self._lib.nmpc_prepare.argtypes = [vp, vp, vp]
         self._lib.nmpc_feedback.argtypes = [vp, vp, vp, vp, vp, vp]
@@ -144,10 +153,9 @@ class CController:
             raise SpecError("the C step regulates to a constant AttitudeReference",
                             field="reference")
         Xr, Ur = nmpc.reference.sample(np.zeros(1), nmpc.plant)
-        so = build_nmpc_library(nmpc.formulation, nmpc.spec,
-                                safe_law=nmpc.functions["safe_law_model"], x_ref=Xr[0],
-                                u_ref=Ur[0])
-        self._lib = ctypes.CDLL(str(so))
+        self._lib = load_nmpc_library(nmpc.formulation, nmpc.spec,
+                                      safe_law=nmpc.functions["safe_law_model"], x_ref=Xr[0],
+                                      u_ref=Ur[0])
         self.n_x, self.n_u, self.N = nmpc.plant.n_x, nmpc.plant.n_u, nmpc.spec.horizon_intervals
         P = ctypes.POINTER(ctypes.c_double)
         self._lib.nmpc_step.argtypes = [ctypes.c_double, P, P, ctypes.POINTER(_Out)]

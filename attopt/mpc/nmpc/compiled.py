@@ -20,7 +20,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["compiled", "FastCall", "cache_dir"]
+__all__ = ["compiled", "FastCall", "cache_dir", "find_compiler", "have_compiler"]
 
 
 def cache_dir() -> Path:
@@ -30,17 +30,25 @@ def cache_dir() -> Path:
     return Path(root) / "nmpc"
 
 
-def _compiler():
-    for cc in (os.environ.get("CC"), "gcc", "cc", "clang"):
-        if cc and shutil.which(cc):
-            return cc
+def find_compiler() -> str | None:
+    """Path of the system C compiler: ``$CC``, else cc, gcc or clang on the PATH; None when
+    there is none (the one look-up of the compiled model and of :mod:`attopt.codegen`)."""
+    for cc in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        found = shutil.which(cc) if cc else None
+        if found:
+            return found
     return None
+
+
+def have_compiler() -> bool:
+    """Whether :func:`find_compiler` finds one."""
+    return find_compiler() is not None
 
 
 def compiled(fn: ca.Function, flags=("-O2",)) -> ca.Function:
     """``fn`` compiled to a shared library (cached), or ``fn`` itself without a compiler or
     when compilation fails."""
-    cc = _compiler()
+    cc = find_compiler()
     if cc is None:
         return fn
     name = fn.name()

@@ -24,7 +24,7 @@ from attopt.errors import DimensionError, NonFiniteError, SpecError
 from attopt.mpc.nmpc.fallback import SafeLaw
 from attopt.mpc.nmpc.formulation import build_formulation
 from attopt.mpc.nmpc.nlp import OCPNLP
-from attopt.mpc.nmpc.qp import make_engine
+from attopt.mpc.nmpc.qp import make_engine, resolve_backend
 from attopt.mpc.nmpc.reference import AttitudeReference
 from attopt.mpc.nmpc.result import Fallback, NMPCStep, StepStatus
 from attopt.mpc.nmpc.rti import condensed_qp_function, prepare_function
@@ -62,6 +62,8 @@ class NMPC:
         ``prepare`` -- the stacked linearisation of the whole horizon --, ``condensed_qp`` --
         the condensed QP data of one preparation, :mod:`.rti` -- and ``safe_law_model``)
     formulation : the :class:`~attopt.mpc.nmpc.formulation.Formulation`
+    qp_backend : the QP engine in use (:class:`~attopt.mpc.nmpc.spec.QPBackend`, AUTO
+        resolved; a registered name or the engine object as given; None for IPOPT / sqpmethod)
     n_steps, n_fallbacks, n_shifted, n_safe, n_failures : counters
     """
 
@@ -80,9 +82,12 @@ class NMPC:
         self._nlp = None
         if spec.solver in (NMPCSolver.RTI, NMPCSolver.SQP_GAUSS_NEWTON):
             self._engine = make_engine(form, spec, backend)
+            self.qp_backend = getattr(self._engine, "backend", None) or resolve_backend(
+                spec, backend)
             cond = getattr(self._engine, "condenser", None)
             self.functions["prepare"] = cond.prepare if cond is not None else prepare_function(form)
         else:
+            self.qp_backend = None
             self._nlp = OCPNLP(form, spec)
             self.functions["prepare"] = prepare_function(form)
         self.functions["condensed_qp"] = condensed_qp_function(form, self.functions["prepare"])

@@ -24,7 +24,9 @@ An engine has ``prepare(Xbar, Ubar, P) -> data`` (no measured state needed) and
   dynamics) solved by a CasADi ``conic`` (plugin ``hpipm`` or ``osqp``). Same QP, same
   solution up to the solver tolerance.
 
-:func:`register_backend` adds another engine (e.g. the generated C code, ``"c"``).
+:func:`register_backend` adds another engine; the generated C (``QPBackend.C``, the default
+where a compiler is found, :func:`resolve_backend`) is one, registered by
+:mod:`attopt.codegen.nmpc_backend` when first asked for.
 """
 from __future__ import annotations
 
@@ -37,8 +39,8 @@ from attopt.errors import NonFiniteError, SpecError
 from attopt.mpc.nmpc.rti import Condenser
 from attopt.mpc.nmpc.spec import NMPCSolver, QPBackend
 
-__all__ = ["QPStep", "DenseEngine", "SparseEngine", "make_engine", "register_backend",
-           "BACKENDS"]
+__all__ = ["QPStep", "DenseEngine", "SparseEngine", "make_engine", "resolve_backend",
+           "register_backend", "BACKENDS"]
 
 _dposv = None  # scipy.linalg.lapack.dposv, imported with the first DenseEngine
 _PRIMAL_TOL = 1e-12
@@ -520,21 +522,51 @@ class SparseEngine:
         return QPStep(dX, dU, s, ok, detail, kkt, int(st.get("iter_count", 0) or 0))
 
 
+_PLUGINS = {QPBackend.C: "attopt.codegen.nmpc_backend"}
+"""Engines that live in a higher layer (the generated C of :mod:`attopt.codegen`), imported by
+name on first use: importing the module registers its factory (:func:`register_backend`)."""
+
+
+def resolve_backend(spec, backend=None) -> QPBackend | str | object:
+    """The engine that ``backend`` (None: ``spec.qp_backend``) stands for: AUTO becomes C when
+    ``spec.compiled`` is true and a C compiler is found, else DAQP; anything else unchanged."""
+    if backend is None:
+        backend = spec.qp_backend
+    if isinstance(backend, str) and backend not in BACKENDS:
+        try:
+            backend = QPBackend(backend)
+        except ValueError:
+            raise SpecError(f"unknown QP backend {backend!r}: one of "
+                            f"{[b.value for b in QPBackend] + sorted(BACKENDS)}",
+                            field="backend") from None
+    if backend is QPBackend.AUTO:
+        from attopt.mpc.nmpc.compiled import have_compiler
+        backend = QPBackend.C if spec.compiled and have_compiler() else QPBackend.DAQP
+    return backend
+
+
 def make_engine(form, spec, backend=None):
     """The engine for ``backend``: None -> ``spec.qp_backend``; a :class:`QPBackend`; a name
     registered with :func:`register_backend`; or an object with ``prepare``/``feedback``."""
-    if backend is None:
-        backend = spec.qp_backend
+    auto = (backend if backend is not None else spec.qp_backend) in (QPBackend.AUTO, "auto")
+    backend = resolve_backend(spec, backend)
     if hasattr(backend, "prepare") and hasattr(backend, "feedback"):
         return backend
-    if isinstance(backend, str) and backend in BACKENDS:
+    if isinstance(backend, str):
         return BACKENDS[backend](form, spec)
-    try:
-        backend = QPBackend(backend)
-    except ValueError:
-        raise SpecError(f"unknown QP backend {backend!r}: one of "
-                        f"{[b.value for b in QPBackend] + sorted(BACKENDS)}",
-                        field="backend") from None
+    if backend in _PLUGINS:
+        try:
+            if backend.value not in BACKENDS:
+                import importlib
+                importlib.import_module(_PLUGINS[backend])
+            return BACKENDS[backend.value](form, spec)
+        except Exception as err:  # a compiler that fails to build: AUTO says so, uses DAQP
+            if not auto:
+                raise
+            import warnings
+            warnings.warn(f"qp_backend auto: the C engine could not be built ({err}); "
+                          "using DAQP", RuntimeWarning, stacklevel=3)
+            backend = QPBackend.DAQP
     if backend in (QPBackend.DAQP, QPBackend.QPSOLVERS):
         return DenseEngine(form, spec, backend)
     return SparseEngine(form, spec, backend)

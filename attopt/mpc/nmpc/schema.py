@@ -53,7 +53,7 @@ class SolverModel(_Strict):
     """``solver``: method, QP backend, caps and tolerances."""
 
     type: Literal["rti", "sqp_gauss_newton", "sqp_exact", "ipopt"] = "rti"
-    qp_backend: Literal["daqp", "qpsolvers", "hpipm", "osqp"] = "daqp"
+    qp_backend: Literal["auto", "c", "daqp", "qpsolvers", "hpipm", "osqp"] = "auto"
     max_iterations: int = Field(50, ge=1)
     tolerance: float = Field(1e-8, gt=0)
     qp_max_iterations: int = Field(1000, ge=1)

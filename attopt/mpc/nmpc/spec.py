@@ -47,12 +47,20 @@ class NMPCSolver(enum.Enum):
 class QPBackend(enum.Enum):
     """QP solver of the RTI and of the Gauss-Newton SQP.
 
-    DAQP: dense condensed QP, DAQP's direct API (default: fastest on B2, see docs).
+    AUTO: the default -- C where a C compiler is found and ``compiled`` is true, else DAQP
+    (the two fastest by the B2 benchmark, ``docs/nmpc-schema.md``); the engine chosen is
+    ``NMPC.qp_backend``.
+    C: the generated C preparation (CasADi-generated linearisation, condensing) and dense
+    active-set QP of :mod:`attopt.codegen` (the flight code), called through ctypes: the same
+    QP as DAQP's, solved to the same KKT tolerance.
+    DAQP: dense condensed QP, DAQP's direct API (the default without a compiler).
     QPSOLVERS: the same dense condensed QP through ``qpsolvers.solve_qp(..., solver='daqp')``.
     HPIPM: sparse multiple-shooting QP (OCP structure) through CasADi's ``hpipm`` conic plugin.
     OSQP: the same sparse QP through CasADi's ``osqp`` conic plugin.
     """
 
+    AUTO = "auto"
+    C = "c"
     DAQP = "daqp"
     QPSOLVERS = "qpsolvers"
     HPIPM = "hpipm"
@@ -199,7 +207,7 @@ class NMPCSpec:
     rk4_substeps: int = 1
     weights: NMPCWeights = field(default_factory=NMPCWeights)
     solver: NMPCSolver = NMPCSolver.RTI
-    qp_backend: QPBackend = QPBackend.DAQP
+    qp_backend: QPBackend = QPBackend.AUTO
     max_iterations: int = 50
     tolerance: float = 1e-8
     qp_max_iterations: int = 1000
