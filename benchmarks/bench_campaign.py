@@ -2,10 +2,11 @@
 LocalCluster, and the per-run overhead of the campaign machinery against calling the run
 directly in a loop (issue 10; targets: 2 workers >= 1.8x one worker, overhead <= 5 % of a run).
 
-The campaign: problems/campaign_rw_slew_pd.yaml (closed-loop 60 deg PD slew with a 4-wheel
-pyramid, dispersed inertia, attitude, wheel torque and wheel failures), cut to --duration-s
-simulated seconds (default 100) so a run costs about a second. ``--kind slew`` uses a
-single-axis minimum-time slew solved by IPOPT per run instead.
+The campaign: problems/campaign_rw_slew_pd.yaml as shipped (closed-loop 60 deg PD slew with a
+4-wheel pyramid at 10 Hz over the nominal's 300 s, dispersed inertia, attitude, wheel torque and
+wheel failures; about 0.1 s per run), its 200 runs by default; --duration-s changes the simulated
+time, --runs the number of runs. ``--kind slew`` uses a single-axis minimum-time slew solved by
+IPOPT per run instead.
 
 * direct loop: the drawn documents are prepared first, then the timed loop only validates and
   flies them (``attopt.campaign.runners.evaluate``): the cost of the runs themselves;
@@ -13,13 +14,15 @@ single-axis minimum-time slew solved by IPOPT per run instead.
   one atomic JSON + NPZ per run, the table and statistics at the end), in-process;
   overhead per run = (campaign - direct) / runs, and, measured inside the same execution,
   (elapsed - sum of the runs' own wall times) / runs;
-* ``execute(workers=2)``: two local worker processes (forkserver, attopt preloaded);
+* ``execute(workers=2)``: two local worker processes (forked from this single-threaded
+  process on Linux, else a forkserver with attopt preloaded; the start method is printed);
 * ``execute(scheduler=LocalCluster(2 processes, 1 thread each))``: dask.distributed; the
   cluster start-up is timed apart.
 
 Each figure is the median over --repeats repetitions (wall clock, time.perf_counter); the
 speed-up needs as many free cores as workers: on a shared machine it is a lower bound.
-Run:  python benchmarks/bench_campaign.py [--runs 16] [--repeats 3] [--kind simulate|slew]
+Run:  python benchmarks/bench_campaign.py [--runs 200] [--repeats 3] [--kind simulate|slew]
+      [--duration-s S] [--no-dask]
 """
 from __future__ import annotations
 
@@ -52,7 +55,8 @@ def campaign_file(tmp: Path, kind: str, runs: int, duration: float) -> Path:
         data = yaml.safe_load((ROOT / "problems" / "campaign_rw_slew_pd.yaml").read_text())
         data["nominal"] = str(ROOT / "problems" / "sim_rw_slew_pd.yaml")
         data["runs"] = runs
-        data["overrides"].update({"duration_s": duration, "output.settle_s": duration / 2})
+        if duration is not None:
+            data["overrides"].update({"duration_s": duration, "output.settle_s": duration / 2})
     data["output"] = {"plots": False, "history_points": 200}
     p = tmp / "bench.yaml"
     p.write_text(yaml.safe_dump(data, sort_keys=False))
@@ -67,10 +71,11 @@ def timed(fn):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=16)
+    ap.add_argument("--runs", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--kind", choices=("simulate", "slew"), default="simulate")
-    ap.add_argument("--duration-s", type=float, default=100.0)
+    ap.add_argument("--duration-s", type=float, default=None,
+                    help="simulated time per run (default: the nominal scenario's)")
     ap.add_argument("--no-dask", action="store_true")
     a = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench_campaign_"))
@@ -81,6 +86,8 @@ def main():
           f" python {platform.python_version()}")
 
     evaluate(camp, camp.draw(n))       # warm-up (imports, first-call set-up) outside timing
+    from attopt.campaign.engine import _context
+    print(f"local worker start method: {_context(camp.kind).get_start_method()}")
 
     def direct():
         draws = [camp.draw(i) for i in range(n)]

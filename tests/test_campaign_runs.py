@@ -72,6 +72,39 @@ def test_two_local_workers_give_the_identical_table(reference, tmp_path):
     pd.testing.assert_frame_equal(_comparable(res.table()), _comparable(ref))
 
 
+def test_workers_fork_from_a_single_threaded_process_and_give_the_identical_table(reference,
+                                                                                  tmp_path):
+    """From a single-threaded process (the command line; pytest-xdist's workers run threads, so
+    in a fresh interpreter) the local workers are forked: same table as one worker."""
+    ref_tmp, ref = reference
+    code = ("import logging, sys\n"
+            "logging.basicConfig(level=logging.INFO, stream=sys.stdout)\n"
+            "from attopt.campaign import execute, load_campaign\n"
+            f"r = execute(load_campaign({str(_write(ref_tmp))!r}), {str(tmp_path / 'outf')!r}, "
+            "workers=2, progress=False)\n"
+            f"r.table().to_parquet({str(tmp_path / 'table.parquet')!r})\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "2 local worker processes (start method fork)" in out.stdout, out.stdout
+    res = pd.read_parquet(tmp_path / "table.parquet")
+    pd.testing.assert_frame_equal(_comparable(res), _comparable(ref))
+
+
+def test_workers_are_not_forked_while_other_threads_run():
+    import threading
+
+    from attopt.campaign.engine import _context
+    stop = threading.Event()
+    th = threading.Thread(target=stop.wait)
+    th.start()
+    try:
+        assert _context("slew").get_start_method() != "fork"
+    finally:
+        stop.set()
+        th.join()
+
+
 @pytest.mark.slow
 def test_dask_local_cluster_gives_the_identical_table(reference, tmp_path):
     distributed = pytest.importorskip("distributed")

@@ -132,21 +132,25 @@ def test_perfect_knowledge_slew_reaches_and_holds_the_target(pd, tmp_path):
     assert {"t_s", "q_BN_w", "omega_B_x_rad_s", "h_w_4_Nms", "u_tau_w_1_Nm"} <= set(head)
 
 
-@pytest.mark.parametrize("allocator", ["qp", "pinv", "qp_failure"])
+@pytest.mark.parametrize("allocator", ["qp", "pinv", "qp_failure", "pinv_failure_at_start"])
 def test_fast_path_equals_the_python_loop(pd, allocator):
     # a saturated slew (the QP allocator's answer is not the pseudo-inverse: those periods
     # must go through Python) with wheels near their momentum limit, gravity gradient acting
     # (time-dependent plant); the fast path must reproduce the Python loop period by period
     from attopt.simulation.build import make_loop
-    failure = allocator == "qp_failure"
-    allocator = allocator.removesuffix("_failure")
+    at_start = allocator.endswith("_at_start")
+    failure = "_failure" in allocator
+    allocator = allocator.split("_")[0]
     d = variant(pd, duration_s=120, controller__allocator=allocator,
                 environment={"gravity_gradient": True},
                 actuators__0__max_momentum_Nms=0.35, output__record_rate_hz=10,
                 output__settle_s=60)
-    if failure:         # the fast path stops at the failure; Python flies the rest
+    if failure:         # the fast path flies around the failure and the reconfiguration
         d["faults"] = [{"type": "actuator_failure", "actuator": "reaction_wheels", "index": 2,
                         "time_s": 30.05, "detection_delay_s": 0.5}]
+    if at_start:        # failed and known at t = 0 (the reconfiguration is due at period 0)
+        d["faults"] = [{"type": "actuator_failure", "actuator": "reaction_wheels", "index": 1,
+                        "time_s": 0.0, "detection_delay_s": 0.0}]
     sc = any_scenario_from_dict(d, "fast.yaml")
     fast = simulate(sc)
     loop = make_loop(sc)
@@ -154,8 +158,13 @@ def test_fast_path_equals_the_python_loop(pd, allocator):
     slow = loop.run(sc.duration_s)
     fp = fast.counters["fast_path"]
     assert fp["used"] and slow.counters["fast_path"]["periods"] == 0
-    if failure:         # compiled only before the failure (the slew saturates until ~15 s)
-        assert 100 < fp["periods"] <= 300 and fast.faults == slow.faults
+    if at_start:        # one segment after the reconfiguration at period 0
+        assert fp["segments"] == 1 and fast.faults == slow.faults
+        assert fp["periods"] > 0.8 * fast.counters["loop_periods"]
+    elif failure:       # compiled before the failure (at 30.05 s, period 300), between it and
+        # the reconfiguration (30.55 s) and after it: three segments, Python at the events
+        assert fp["segments"] == 3 and fast.faults == slow.faults
+        assert fp["periods"] > 0.8 * fast.counters["loop_periods"]
     else:
         assert fp["periods"] > 0.8 * fast.counters["loop_periods"]
     if allocator == "qp":

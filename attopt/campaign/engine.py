@@ -1,9 +1,11 @@
 """Run a campaign: one run (:func:`run_one`), and every run on local worker processes or on a
 ``dask.distributed`` cluster (:func:`execute`), resumable from its results folder.
 
-* Local (default): ``concurrent.futures.ProcessPoolExecutor`` with a ``forkserver`` context
-  whose server has attopt preloaded (workers start in milliseconds); with one worker the runs
-  execute in the calling process. Nothing to start.
+* Local (default): ``concurrent.futures.ProcessPoolExecutor``, its workers forked from the
+  calling process on Linux when it runs a single thread (they start in milliseconds, with the
+  prepared campaign in memory), else from a ``forkserver`` whose server has attopt preloaded
+  (:func:`_context`); with one worker the runs execute in the calling process. Nothing to
+  start.
 * Cluster: ``execute(..., scheduler="tcp://host:8786")`` submits the same function to a
   ``dask.distributed.Client``; the campaign is scattered once to every worker, each run is one
   task, and results come back to the client, which alone writes files (workers need attopt, not
@@ -25,6 +27,7 @@ import logging
 import multiprocessing
 import os
 import sys
+import threading
 import time
 import traceback
 from concurrent.futures import CancelledError
@@ -159,9 +162,14 @@ _PRELOAD = {"slew": ["attopt.problem.loader", "attopt.mpc.slew", "attopt.mpc.sle
 
 
 def _context(kind: str):
-    """``forkserver`` (POSIX) whose server imports the modules of a ``kind`` run once, so each
+    """The start method of the local workers: ``fork`` on Linux when the calling process runs
+    one thread (the workers start in milliseconds with everything imported and the prepared
+    campaign already in memory; forking a process with other threads alive is unsafe, so then:)
+    ``forkserver`` (POSIX) whose server imports the modules of a ``kind`` run once, so each
     worker forks from a warm interpreter; ``spawn`` elsewhere."""
     methods = multiprocessing.get_all_start_methods()
+    if sys.platform.startswith("linux") and "fork" in methods and threading.active_count() == 1:
+        return multiprocessing.get_context("fork")
     if "forkserver" in methods:
         ctx = multiprocessing.get_context("forkserver")
         ctx.set_forkserver_preload(["attopt.campaign.engine"] + _PRELOAD.get(kind, []))
@@ -169,12 +177,18 @@ def _context(kind: str):
     return multiprocessing.get_context("spawn")  # pragma: no cover - Windows
 
 
-def _local(campaign, todo, workers, on_record):
+def _local(campaign, todo, workers, on_record, on_started=lambda: None):
+    """Run ``todo`` on ``workers`` local processes (in this one for 1); ``on_started()`` is
+    called once the workers exist (the progress bar, whose monitor thread must not exist yet
+    when the workers are forked)."""
     if workers == 1:
+        on_started()
         for i in todo:
             on_record(run_one(campaign, i))
         return
-    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context(campaign.kind),
+    ctx = _context(campaign.kind)
+    _log.info("%d local worker processes (start method %s)", workers, ctx.get_start_method())
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                   initializer=_init_worker, initargs=(campaign,))
     clean = False
     try:
@@ -185,6 +199,7 @@ def _local(campaign, todo, workers, on_record):
             pending[pool.submit(_run_in_worker, i)] = i
             if len(pending) >= window:
                 break
+        on_started()
         while pending:
             done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
             for fut in done:
@@ -268,9 +283,13 @@ def _progress(total, initial, failures, enabled):
         from tqdm import tqdm
     except ImportError:  # pragma: no cover - tqdm is a dependency
         return None
-    disable = not enabled or not sys.stderr.isatty()
-    bar = tqdm(total=total, initial=initial, unit="run", desc="campaign", disable=disable,
-               dynamic_ncols=True)
+    if not enabled or not sys.stderr.isatty():
+        return None
+
+    class _Bar(tqdm):
+        monitor_interval = 0   # no monitor thread: the next campaign's workers can be forked
+
+    bar = _Bar(total=total, initial=initial, unit="run", desc="campaign", dynamic_ncols=True)
     bar.set_postfix(failed=failures, refresh=False)
     return bar
 
@@ -309,16 +328,21 @@ def execute(campaign, out_dir, *, runs: int | None = None, workers: int | None =
         done = {i for i in done if RunStatus(store.read(i)["status"]) is RunStatus.OK}
     todo = [i for i in range(n) if i not in done]
     failed0 = store.count_failed(done)
-    bar = _progress(n, len(done), failed0, progress)
-    # no terminal for the bar (a pipe, a batch job): progress lines on the attopt logger,
-    # shown by `attopt campaign -v` (INFO), silent otherwise
-    log_every = max(1, len(todo) // 20) if progress and (bar is None or bar.disable) else 0
+    bar = None
+    log_every = 0
     failures = [failed0]
     finished = [0]
     t_start = time.perf_counter()
-    if log_every and todo:
-        _log.info("campaign '%s': %d runs to do (%d already in %s)", campaign.name, len(todo),
-                  len(done), out_dir)
+
+    def on_started():
+        nonlocal bar, log_every
+        bar = _progress(n, len(done), failed0, progress)
+        # no terminal for the bar (a pipe, a batch job): progress lines on the attopt logger,
+        # shown by `attopt campaign -v` (INFO), silent otherwise
+        log_every = max(1, len(todo) // 20) if progress and bar is None else 0
+        if log_every and todo:
+            _log.info("campaign '%s': %d runs to do (%d already in %s)", campaign.name,
+                      len(todo), len(done), out_dir)
 
     def on_record(rec):
         store.write(rec)
@@ -338,10 +362,13 @@ def execute(campaign, out_dir, *, runs: int | None = None, workers: int | None =
         if todo:
             prepared = prepare(campaign)
             if client is not None:
+                on_started()
                 _dask(prepared, todo, client, on_record)
             else:
                 _local(prepared, todo, min(workers or default_workers(), len(todo)),
-                       on_record)
+                       on_record, on_started)
+        else:
+            on_started()
     finally:
         if bar is not None:
             bar.close()

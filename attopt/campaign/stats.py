@@ -1,6 +1,9 @@
 """Statistics of a campaign: confidence bounds of a success probability (Clopper-Pearson exact,
 Wilson score), a distribution-free upper confidence bound of a percentile (order statistic), the
 zero-failure demonstration size, and Spearman rank correlation. Pure functions of numbers.
+
+``scipy.stats`` (~0.4 s to import) is imported by the functions that use it, so that a campaign
+worker process, which never computes statistics, does not pay for it at start-up.
 """
 from __future__ import annotations
 
@@ -8,7 +11,6 @@ import math
 
 import numpy as np
 from scipy.special import ndtri
-from scipy.stats import beta, binom
 
 __all__ = ["clopper_pearson", "wilson", "percentile_upper_bound", "percentile_lower_bound",
            "runs_needed", "spearman"]
@@ -19,6 +21,7 @@ def clopper_pearson(k: int, n: int, confidence: float) -> tuple:
     successes in ``n`` trials: ``P(p >= lower) >= confidence`` and likewise for ``upper``."""
     if n <= 0:
         return 0.0, 1.0
+    from scipy.stats import beta
     a = 1.0 - confidence
     lo = 0.0 if k == 0 else float(beta.ppf(a, k, n - k + 1))
     hi = 1.0 if k == n else float(beta.ppf(confidence, k + 1, n - k))
@@ -46,6 +49,7 @@ def percentile_upper_bound(values, percentile: float, confidence: float):
     n = x.size
     if n == 0:
         return None
+    from scipy.stats import binom
     p = percentile / 100.0
     r = np.arange(1, n + 1)
     ok = binom.cdf(r - 1, n, p) >= confidence

@@ -26,6 +26,13 @@ loop and the real allocator, and the fast path is tried again later (after 1, 2,
 rejected periods, a short probe chunk first). So a run is the Python loop's run to rounding
 (``tests/test_simulation.py::test_fast_path_equals_python_loop``).
 
+**Failures and reconfigurations** split a run into segments of one configuration: a segment is
+compiled for the wheels failed by its start (their hardware output is zero) and the allocator's
+current wheel set (:attr:`TorqueAllocation.active`; the pseudo-inverse of the remaining axes,
+zero on the others), and ends before the next failure or reconfiguration; the periods where one
+takes effect run in Python, then the next segment is compiled (``counters['fast_path']
+['segments']``).
+
 Per-period bookkeeping is kept: hardware saturation counts, the quaternion norm defect, the
 controller's state (time of its last call), records at the record rate; the controller's
 per-call wall time of a compiled period is the chunk's wall time divided by its periods (the
@@ -68,9 +75,10 @@ def wheel_torque_bounds_expr(spec, h, w):
     return lo, hi
 
 
-def fast_path_for(loop):
-    """The :class:`FastPDPath` of ``loop`` (a :class:`~attopt.simulation.loop.ClosedLoop`), or
-    ``(None, reason)`` when the loop is not eligible (module docstring). Returns
+def fast_path_for(loop, t_s: float = 0.0):
+    """The :class:`FastPDPath` of ``loop`` (a :class:`~attopt.simulation.loop.ClosedLoop`) in
+    its configuration at ``t_s`` (s): the wheels failed by then and the allocator's current
+    wheel set; or ``(None, reason)`` when the loop is not eligible (module docstring). Returns
     ``(path, "")`` when it is."""
     from attopt.simulation.controllers import HoldGuidance, MRPFeedback
     pl = loop.plant
@@ -97,7 +105,7 @@ def fast_path_for(loop):
     if hw.spec is None:
         return None, "no wheel spec"
     try:
-        return FastPDPath(loop, c, al, hw), ""
+        return FastPDPath(loop, c, al, hw, t_s), ""
     except (RuntimeError, NotImplementedError, TypeError) as err:   # e.g. a non-symbolic model
         return None, f"not compilable: {err}"
 
@@ -105,7 +113,7 @@ def fast_path_for(loop):
 class FastPDPath:
     """The compiled period and its chunked folds (module docstring)."""
 
-    def __init__(self, loop, ctrl, allocation, hw):
+    def __init__(self, loop, ctrl, allocation, hw, t_s: float = 0.0):
         pl = loop.plant
         xl = pl.x_layout
         spec = hw.spec
@@ -113,27 +121,35 @@ class FastPDPath:
         q, w, h = x[xl["q_BN"]], x[xl["omega_B"]], x[xl["h_w"]]
         sigma = mrp_error_expr(ctrl.guidance.q_RN, q)
         T = -(ctrl.K * sigma + ctrl.P * w + ca.DM(ctrl.L))
-        # the allocator's model of the wheels (its axes and limits) and the hardware's (truth)
+        # the allocator's model of the wheels it still uses (TorqueAllocation.active, its
+        # axes and limits) and the hardware's (truth), with the wheels failed by t_s
         aspec = allocation.current
+        active = [int(i) for i in allocation.active]
         A = np.asarray(aspec.axes_B, dtype=float)
-        u = -ca.DM(np.linalg.pinv(A)) @ T
+        ua = -ca.DM(np.linalg.pinv(A)) @ T
+        S = np.zeros((spec.n, len(active)))
+        S[active, np.arange(len(active))] = 1.0
+        u = ca.DM(S) @ ua                       # zero on the wheels taken out of the set
+        ha = h[active]
         lo, hi = wheel_torque_bounds_expr(spec, h, w)
         hmax = ca.DM(spec.max_momentum_Nms)
         if allocation.kind == "wheels":
             # the QP allocator's limits (WheelAllocator.limits): torque-speed line and the
             # momentum limit over its step; accepted when the pseudo-inverse is inside them
-            alo, ahi = wheel_torque_bounds_expr(aspec, h, w)
+            alo, ahi = wheel_torque_bounds_expr(aspec, ha, w)
             if allocation.alloc.dt_s is not None:
                 dta = allocation.alloc.dt_s
                 ahm = ca.DM(aspec.max_momentum_Nms)
-                ahi = ca.fmin(ahi, ca.fmax((ahm - h) / dta, 0))
-                alo = ca.fmax(alo, ca.fmin((-ahm - h) / dta, 0))
+                ahi = ca.fmin(ahi, ca.fmax((ahm - ha) / dta, 0))
+                alo = ca.fmax(alo, ca.fmin((-ahm - ha) / dta, 0))
             m = 1e-9 * ca.DM(aspec.max_torque_Nm)
-            ok = ca.mmin(ca.vertcat(u - alo - m, ahi - m - u)) > 0
+            ok = ca.mmin(ca.vertcat(ua - alo - m, ahi - m - ua)) > 0
             ok = ca.logic_or(ok, ca.norm_inf(T) == 0)
         else:
             ok = ca.DM(1)
-        # the hardware (ActuatorHardware.apply): input box, torque-speed line, momentum limit
+        # the hardware (ActuatorHardware.apply): failed wheels give nothing, then the input
+        # box, torque-speed line, momentum limit
+        u = ca.DM(1.0 - hw.failed_mask(t_s).astype(float)) * u
         raw = u
         u = ca.fmin(ca.fmax(u, ca.DM(hw.lower)), ca.DM(hw.upper))
         u = ca.fmin(ca.fmax(u, lo), hi)

@@ -271,16 +271,32 @@ class ClosedLoop:
             from attopt.simulation.fastpath import fast_path_for
             fast, why = fast_path_for(self)
         fstat = {"used": fast is not None, "reason": why, "periods": 0, "chunks": 0,
-                 "rejected": 0}
-        # the fast path stops before the first failure or reconfiguration
-        stops = [tf for _, _, hw in self.hardware.items for tf in hw.failures.values()]
-        stops += [p[0] for p in pending]
-        k_stop = K if not stops else min(K, int(np.floor(min(stops) / self.dt_s + 1e-9)))
+                 "rejected": 0, "segments": 0}
+        # The fast path flies segments of one configuration (failed wheels, allocator set):
+        # a segment ends before the next failure or reconfiguration; the periods where one
+        # takes effect run in Python, then a segment of the new configuration is compiled.
+        fail_times = sorted(tf for _, _, hw in self.hardware.items for tf in hw.failures.values())
+        eligible = fast is not None
+        k_stop = -1       # end of the current segment (periods k < k_stop); -1: none built
         next_try, backoff, probe = 0, 1, True
         nav_env = self._full_env or self._field_only
         k = 0
         while k <= K:
-            if fast is not None and k >= next_try and k < k_stop:
+            if eligible and k >= k_stop and k < K and not (
+                    pending and pending[0][0] <= k * self.dt_s + 1e-12):
+                # a new segment from period k: no reconfiguration is due at k, failures at
+                # t_k are in effect (ActuatorHardware.failed_mask), none is due before stop
+                t = k * self.dt_s
+                nxt = [tf for tf in fail_times if tf > t] + [p[0] for p in pending]
+                stop = K if not nxt else min(K, int(np.floor(min(nxt) / self.dt_s + 1e-9)))
+                if stop > k:
+                    if k_stop >= 0 or k > 0:    # not the path built at t = 0 above
+                        fast, _ = fast_path_for(self, t)
+                        eligible = fast is not None
+                    k_stop = stop
+                    fstat["segments"] += eligible
+                    next_try, backoff, probe = k, 1, True
+            if eligible and k >= next_try and k < k_stop:
                 t0w = time.perf_counter()
                 m, n_try, Xf, Uf, Tf, satf, dfc = fast.run(x, k, k_stop - k, probe)
                 fstat["chunks"] += 1
