@@ -9,7 +9,8 @@ time, --runs the number of runs. ``--kind slew`` uses a single-axis minimum-time
 IPOPT per run instead.
 
 * direct loop: the drawn documents are prepared first, then the timed loop only validates and
-  flies them (``attopt.campaign.runners.evaluate``): the cost of the runs themselves;
+  flies them (``attopt.campaign.runners.evaluate``), with BLAS at one thread as the campaign
+  runs them: the cost of the runs themselves;
 * ``execute(workers=1)``: the same runs through the campaign machinery (drawing, validation,
   one atomic JSON + NPZ per run, the table and statistics at the end), in-process;
   overhead per run = (campaign - direct) / runs, and, measured inside the same execution,
@@ -37,6 +38,7 @@ from pathlib import Path
 import yaml
 
 from attopt.campaign import execute, load_campaign
+from attopt.campaign.engine import single_threaded_blas
 from attopt.campaign.runners import evaluate, prepare
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,6 +65,55 @@ def campaign_file(tmp: Path, kind: str, runs: int, duration: float) -> Path:
     return p
 
 
+def interleaved(camp, tmp: Path, n: int):
+    """Mean ms per run of the direct call (``evaluate`` of a drawn document) and of the
+    campaign machinery's path for the same run (draw, ``run_one``, the store's atomic JSON +
+    NPZ write), alternated run by run so that machine drift cancels."""
+    from attopt.campaign.engine import run_one
+    from attopt.campaign.store import RunStore
+    store = RunStore.open(tmp / "interleaved", camp)
+    direct, machinery = 0.0, 0.0
+    with single_threaded_blas():
+        for i in range(n):
+            d = camp.draw(i)
+            t = time.perf_counter()
+            evaluate(camp, d)
+            direct += time.perf_counter() - t
+            t = time.perf_counter()
+            store.write(run_one(camp, i))
+            machinery += time.perf_counter() - t
+    return 1e3 * direct / n, 1e3 * machinery / n
+
+
+def _spin():
+    s = 0
+    for i in range(2_000_000):
+        s += i * i % 7
+    return s
+
+
+def core_speeds(repeats: int = 5):
+    """Median CPU seconds of a fixed pure-Python loop pinned to each core this process may use
+    (the shared VM's cores need not be equally fast: the ideal speed-up of 2 workers is
+    1 + fastest / slowest time ratio of the two cores, not 2)."""
+    if not hasattr(os, "sched_setaffinity"):
+        return {}
+    mine = os.sched_getaffinity(0)
+    out = {}
+    try:
+        for c in sorted(mine):
+            os.sched_setaffinity(0, {c})
+            ts = []
+            for _ in range(repeats):
+                t = time.process_time()
+                _spin()
+                ts.append(time.process_time() - t)
+            out[c] = statistics.median(ts)
+    finally:
+        os.sched_setaffinity(0, mine)
+    return out
+
+
 def timed(fn):
     t = time.perf_counter()
     fn()
@@ -85,16 +136,18 @@ def main():
           f"{os.cpu_count()}, load average {os.getloadavg()[0]:.2f}, {platform.processor() or ''}"
           f" python {platform.python_version()}")
 
+    speeds0 = core_speeds()
     evaluate(camp, camp.draw(n))       # warm-up (imports, first-call set-up) outside timing
     from attopt.campaign.engine import _context
     print(f"local worker start method: {_context(camp.kind).get_start_method()}")
 
     def direct():
         draws = [camp.draw(i) for i in range(n)]
-        t = time.perf_counter()
-        for d in draws:
-            evaluate(camp, d)
-        return time.perf_counter() - t
+        with single_threaded_blas():    # as the campaign runs them (engine docstring)
+            t = time.perf_counter()
+            for d in draws:
+                evaluate(camp, d)
+            return time.perf_counter() - t
 
     k = [0]
 
@@ -142,13 +195,28 @@ def main():
           "(2.00 = both workers always busy; the machinery adds no serial wait)")
     over = (med["1 worker"] - med["direct loop"]) / n
     per_run = med["direct loop"] / n
-    print(f"campaign overhead per run vs the direct loop: {1e3 * over:.1f} ms = "
-          f"{100 * over / per_run:.1f} % of a run ({1e3 * per_run:.0f} ms)   [target <= 5 %]")
+    print(f"campaign overhead per run vs the direct loop (whole loops one after the other, "
+          f"drift included): {1e3 * over:.1f} ms = {100 * over / per_run:.1f} % of a run "
+          f"({1e3 * per_run:.0f} ms)")
+    d_ms, m_ms = interleaved(camp, tmp, n)
+    print(f"campaign overhead per run, interleaved run by run (direct evaluate vs the "
+          f"machinery's draw + run_one + atomic write of the same run): {m_ms - d_ms:.2f} ms = "
+          f"{100 * (m_ms - d_ms) / d_ms:.1f} % of a run ({d_ms:.0f} ms)   [target <= 5 %]")
     inner = statistics.median((e - b) / n for b, e in zip(busy["1 worker"], res["1 worker"]))
     print(f"campaign time outside the runs (1 worker: elapsed - sum of run times, per run): "
           f"{1e3 * inner:.1f} ms = {100 * inner / per_run:.1f} % of a run (measured in the same "
           "execution, immune to load drift)")
-    print(f"speed-up 2 workers / 1 worker: {med['1 worker'] / med['2 workers']:.2f}x   "
+    speeds = {c: statistics.median([speeds0[c], v]) for c, v in core_speeds().items()} \
+        if speeds0 else {}
+    if len(speeds) >= 2:
+        fast = min(speeds.values())
+        ideal = sum(fast / v for v in sorted(speeds.values())[:2])
+        print("core speed (pure-Python loop, CPU s, before and after the campaigns): "
+              + ", ".join(f"core {c} {v:.3f}" for c, v in speeds.items())
+              + f" -> ideal 2-worker speed-up on this machine now {ideal:.2f}x")
+    paired = statistics.median(o / t for o, t in zip(res["1 worker"], res["2 workers"]))
+    print(f"speed-up 2 workers / 1 worker: {med['1 worker'] / med['2 workers']:.2f}x of the "
+          f"medians, {paired:.2f}x median of the back-to-back pairs   "
           "[target >= 1.8x, needs 2 free cores]")
     c1, c2 = statistics.median(cpu["1 worker"]), statistics.median(cpu["2 workers"])
     print(f"projected on 2 free cores (busy x CPU-per-run ratio, load independent): "

@@ -398,3 +398,19 @@ def test_run_alone_follows_the_output_folder_rule(tmp_path, monkeypatch, capsys)
     assert main(["campaign", str(p), "--workers", "1", "-q"]) == 0
     assert sorted(q.name for q in (tmp_path / "results").iterdir()) == ["sa", "sa_run2"]
     assert len(list((tmp_path / "results" / "sa" / "runs").glob("run_*.json"))) == 3
+
+
+def test_runs_execute_with_single_threaded_blas():
+    """The campaign's BLAS limit (engine.single_threaded_blas): one thread inside, the
+    process's own setting restored after."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from attopt.campaign.engine import single_threaded_blas
+
+    def blas_threads():
+        return [p["num_threads"] for p in threadpoolctl.threadpool_info()
+                if p["user_api"] == "blas"]
+    before = blas_threads()
+    assert before, "numpy's BLAS is not seen by threadpoolctl"
+    with single_threaded_blas():
+        assert blas_threads() == [1] * len(before)
+    assert blas_threads() == before

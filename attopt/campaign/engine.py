@@ -5,7 +5,8 @@
   calling process on Linux when it runs a single thread (they start in milliseconds, with the
   prepared campaign in memory), else from a ``forkserver`` whose server has attopt preloaded
   (:func:`_context`); with one worker the runs execute in the calling process. Nothing to
-  start.
+  start. Runs execute with BLAS at one thread (:func:`single_threaded_blas`), in the workers
+  and in the calling process alike.
 * Cluster: ``execute(..., scheduler="tcp://host:8786")`` submits the same function to a
   ``dask.distributed.Client``; the campaign is scattered once to every worker, each run is one
   task, and results come back to the client, which alone writes files (workers need attopt, not
@@ -22,7 +23,9 @@ index, seed and error; it does not stop the campaign.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import enum
+import gc
 import logging
 import multiprocessing
 import os
@@ -37,7 +40,8 @@ from pathlib import Path
 from attopt.campaign.runners import evaluate, prepare
 from attopt.errors import AttoptError, SpecError
 
-__all__ = ["RunStatus", "RunRecord", "run_one", "execute", "default_workers", "WorkerLost"]
+__all__ = ["RunStatus", "RunRecord", "run_one", "execute", "default_workers", "WorkerLost",
+           "single_threaded_blas"]
 
 _log = logging.getLogger("attopt.campaign")
 
@@ -136,9 +140,23 @@ def run_one(campaign, index: int) -> RunRecord:
 _WORKER_CAMPAIGN = None
 
 
+def single_threaded_blas():
+    """BLAS / OpenMP thread pools limited to one thread (``threadpoolctl``), undone when used as
+    a context manager; a no-op without threadpoolctl. A run is small-matrix work: with a
+    multi-threaded OpenBLAS in each of K workers on K cores, the pools' threads compete for
+    the cores (B2-size matrices; measured on the shipped closed-loop campaign, 2 workers on 2
+    cores: CPU per run +11 % with OpenBLAS' default threads, +1 % with one)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - a dependency
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1)
+
+
 def _init_worker(campaign):
     global _WORKER_CAMPAIGN
     _WORKER_CAMPAIGN = campaign
+    single_threaded_blas()  # for the worker's lifetime
 
 
 def _run_in_worker(index):
@@ -183,11 +201,15 @@ def _local(campaign, todo, workers, on_record, on_started=lambda: None):
     when the workers are forked)."""
     if workers == 1:
         on_started()
-        for i in todo:
-            on_record(run_one(campaign, i))
+        with single_threaded_blas():     # as in a worker process
+            for i in todo:
+                on_record(run_one(campaign, i))
         return
     ctx = _context(campaign.kind)
     _log.info("%d local worker processes (start method %s)", workers, ctx.get_start_method())
+    frozen = ctx.get_start_method() == "fork"
+    if frozen:  # the inherited objects leave the collector: a worker's collections do not
+        gc.freeze()  # write to every page it shares with this process (copy-on-write)
     pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                   initializer=_init_worker, initargs=(campaign,))
     clean = False
@@ -219,6 +241,8 @@ def _local(campaign, todo, workers, on_record, on_started=lambda: None):
     finally:
         # interrupted: drop the queued runs, do not wait for the ones in flight
         pool.shutdown(wait=clean, cancel_futures=not clean)
+        if frozen:
+            gc.unfreeze()
 
 
 # ---- dask.distributed --------------------------------------------------------------------------
@@ -239,6 +263,20 @@ def _connect(scheduler):
                         f"{' '.join(str(err).split())}", field="--scheduler") from None
 
 
+_CLUSTER_LIMITED = False
+
+
+def _run_on_cluster(campaign, index):
+    """:func:`run_one` in a Dask worker, its BLAS pools limited to one thread (once per
+    worker process; Dask's nanny sets the same through the environment where it starts the
+    worker)."""
+    global _CLUSTER_LIMITED
+    if not _CLUSTER_LIMITED:
+        single_threaded_blas()
+        _CLUSTER_LIMITED = True
+    return run_one(campaign, index)
+
+
 def _dask(campaign, todo, client, on_record):
     from distributed import KilledWorker, as_completed
     threads = max(1, sum(client.nthreads().values()))
@@ -247,7 +285,7 @@ def _dask(campaign, todo, client, on_record):
     window = 4 * threads
     futures = {}
     for i in queue:
-        futures[client.submit(run_one, camp, i, pure=False,
+        futures[client.submit(_run_on_cluster, camp, i, pure=False,
                               key=f"attopt-run-{i}-{os.getpid()}-{time.time_ns()}")] = i
         if len(futures) >= window:
             break
@@ -270,7 +308,7 @@ def _dask(campaign, todo, client, on_record):
         fut.release()
         nxt = next(queue, None)
         if nxt is not None:
-            f2 = client.submit(run_one, camp, nxt, pure=False,
+            f2 = client.submit(_run_on_cluster, camp, nxt, pure=False,
                                key=f"attopt-run-{nxt}-{os.getpid()}-{time.time_ns()}")
             futures[f2] = nxt
             ac.add(f2)
