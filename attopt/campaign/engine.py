@@ -210,8 +210,13 @@ def _local(campaign, todo, workers, on_record, on_started=lambda: None):
     frozen = ctx.get_start_method() == "fork"
     if frozen:  # the inherited objects leave the collector: a worker's collections do not
         gc.freeze()  # write to every page it shares with this process (copy-on-write)
-    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                  initializer=_init_worker, initargs=(campaign,))
+    try:
+        pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                      initializer=_init_worker, initargs=(campaign,))
+    except BaseException:
+        if frozen:
+            gc.unfreeze()
+        raise
     clean = False
     try:
         pending = {}
