@@ -1,7 +1,7 @@
 """Benchmark B2 (shared/BENCHMARKS.md, RW4-NMPC): closed-loop NMPC with four reaction wheels.
 
 Every solver option of ``attopt.mpc.nmpc`` (RTI on each QP backend, Gauss-Newton SQP, sqpmethod
-with the exact Hessian, IPOPT) and do-mpc on the identical problem, in the same run: same model
+with the exact and with the Gauss-Newton Hessian, IPOPT) and do-mpc on the identical problem, in the same run: same model
 (the B2 plant's RK4 step, one step per 0.5 s interval, built from the same ``Plant``), horizon,
 weights, bounds and closed loop (plant: the same model integrated by RK4 with 10 substeps per
 interval, zero-order hold, 120 steps from rest at identity to 60 deg about [1, 1, 1]/sqrt(3)).
@@ -192,6 +192,8 @@ def main(argv=None):
                ("SQP Gauss-Newton / DAQP", lambda: _Attopt(gn, qp=QPBackend.DAQP), a.repeat),
                ("SQP Gauss-Newton / HPIPM", lambda: _Attopt(gn, qp=QPBackend.HPIPM), 1),
                ("sqpmethod exact Hessian", lambda: _Attopt(NMPCSolver.SQP_EXACT), 1),
+               ("sqpmethod Gauss-Newton",
+                lambda: _Attopt(NMPCSolver.SQPMETHOD_GAUSS_NEWTON), 1),
                ("IPOPT", lambda: _Attopt(NMPCSolver.IPOPT), 1)]
     try:  # the generated C controller step (codegen issue), controller logic in C too
         import attopt.codegen.nmpc_backend  # noqa: F401

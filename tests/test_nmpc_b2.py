@@ -64,12 +64,15 @@ def _x0_mid_manoeuvre():
 
 
 @pytest.mark.parametrize("solver", [NMPCSolver.SQP_GAUSS_NEWTON, NMPCSolver.IPOPT,
-                                    NMPCSolver.SQP_EXACT])
+                                    NMPCSolver.SQP_EXACT, NMPCSolver.SQPMETHOD_GAUSS_NEWTON])
 @pytest.mark.parametrize("start", ["rest", "moving"])
 def test_converged_first_step_equals_independent_ipopt(solver, start):
     x0 = np.r_[0, 0, 0, 1.0, np.zeros(7)] if start == "rest" else _x0_mid_manoeuvre()
     U_ref = _independent_ocp_first_input(x0, b2_target())
-    ctl = NMPC(b2_plant(), b2_spec(solver=solver, tolerance=1e-11, max_iterations=200),
+    # sqpmethod with the Gauss-Newton Hessian stalls near KKT 1e-9 (its line search: "search
+    # direction becomes too small"), so it is held to the default 1e-8, the others to 1e-11
+    tol = 1e-8 if solver is NMPCSolver.SQPMETHOD_GAUSS_NEWTON else 1e-11
+    ctl = NMPC(b2_plant(), b2_spec(solver=solver, tolerance=tol, max_iterations=200),
                AttitudeReference(b2_target()))
     res = ctl.step(0.0, x0)
     assert res.ok, res.detail

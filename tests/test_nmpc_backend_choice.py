@@ -89,3 +89,8 @@ def test_yaml_takes_auto_and_c_and_names_a_bad_backend():
         NMPCSpec.from_dict({**base, "solver": {"type": "rti", "qp_backend": "acados"}})
     with pytest.raises(SpecError, match="qp_backend"):
         dataclasses.replace(b2_spec(), qp_backend="fast")
+
+
+def test_yaml_takes_sqpmethod_gauss_newton():
+    spec = NMPCSpec.from_dict({"solver": {"type": "sqpmethod_gauss_newton"}})
+    assert spec.solver is NMPCSolver.SQPMETHOD_GAUSS_NEWTON

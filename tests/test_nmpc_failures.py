@@ -78,7 +78,8 @@ def test_infeasible_qp_goes_to_safe_law_that_damps_rates():
     assert ctl.n_failures == 1 and ctl.n_safe == 1
 
 
-@pytest.mark.parametrize("solver", [NMPCSolver.SQP_GAUSS_NEWTON, NMPCSolver.IPOPT])
+@pytest.mark.parametrize("solver", [NMPCSolver.SQP_GAUSS_NEWTON, NMPCSolver.IPOPT,
+                                    NMPCSolver.SQP_EXACT, NMPCSolver.SQPMETHOD_GAUSS_NEWTON])
 def test_iteration_cap_falls_back(solver):
     ctl = NMPC(b2_plant(), _small(solver=solver, max_iterations=1, tolerance=1e-12),
                AttitudeReference(b2_target()))

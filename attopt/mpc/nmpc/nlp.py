@@ -1,4 +1,5 @@
-"""The NMPC's open-loop OCP as one NLP for the fully converged solvers (IPOPT, ``sqpmethod``).
+"""The NMPC's open-loop OCP as one NLP for the fully converged solvers (IPOPT, ``sqpmethod``
+with the exact or the Gauss-Newton Hessian).
 
 Same formulation as the RTI (:mod:`attopt.mpc.nmpc.formulation`): decision variables
 ``w = [x_1..x_N, u_0..u_{N-1}, s_1..s_N]`` (``x_0`` is the parameter ``x0``), objective ``J``,
@@ -23,7 +24,9 @@ _QPSOL_OPTIONS = {"qpoases": {"printLevel": "none", "error_on_fail": False, "spa
 
 
 class OCPNLP:
-    """The NLP and its solver (``ipopt`` or ``sqpmethod`` with the exact Hessian)."""
+    """The NLP and its solver (``ipopt``; ``sqpmethod`` with the exact Hessian, or with the
+    Gauss-Newton Hessian ``2 J_R^T J_R`` of the least-squares residuals ``R`` through the
+    ``hess_lag`` option)."""
 
     def __init__(self, form, spec):
         f = form
@@ -35,13 +38,16 @@ class OCPNLP:
         P = ca.SX.sym("P", npar, N + 1)
         Xa = ca.horzcat(x0, X)
         J = 0
+        R = []  # least-squares residuals: J = |R|^2 + rho sum(S) (the Gauss-Newton Hessian)
         g, lbg, ubg = [], [], []
         for k in range(N):
             xk, uk, pk = Xa[:, k], U[:, k], P[:, k]
             r_s, _, r_u = f.residual(xk, uk, pk)
             if k >= 1:
                 J += ca.sumsqr(r_s)
+                R.append(r_s)
             J += ca.sumsqr(r_u)
+            R.append(r_u)
             g.append(f.F(xk, uk, pk) - Xa[:, k + 1])
             lbg.append(np.zeros(nx)), ubg.append(np.zeros(nx))
             if f.n_h:
@@ -55,6 +61,7 @@ class OCPNLP:
                 lbg.append(np.full(ns, -np.inf)), ubg.append(f.cs_up)
         _, r_e, _ = f.residual(Xa[:, N], ca.DM.zeros(nu), P[:, N])
         J += ca.sumsqr(r_e) + f.rho * ca.sum1(ca.vec(S)) + f.eps * ca.sumsqr(S)
+        R += [r_e, np.sqrt(f.eps) * ca.vec(S)]
         w = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(S))
         self.n_w = w.numel()
         pp = ca.vertcat(x0, ca.vec(P))
@@ -99,6 +106,17 @@ class OCPNLP:
                     "max_iter": spec.max_iterations, "tol_pr": spec.tolerance,
                     "tol_du": spec.tolerance, "error_on_fail": False,
                     "hessian_approximation": "exact"}
+            if spec.solver is NMPCSolver.SQPMETHOD_GAUSS_NEWTON:
+                # sqpmethod's Hessian of the Lagrangian replaced by the Gauss-Newton one,
+                # lam_f * 2 J_R^T J_R (no constraint curvature): CasADi takes a user Hessian
+                # through the nlpsol option hess_lag (symmetric, full)
+                Rv = ca.vertcat(*R)
+                JR = ca.jacobian(Rv, w)
+                lam_f, lam_gs = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", G.numel())
+                H = lam_f * 2 * (JR.T @ JR)
+                opts["hess_lag"] = ca.Function(
+                    "nlp_hess_l", [w, pp, lam_f, lam_gs], [H],
+                    ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
             self.solver = ca.nlpsol("nmpc_sqp", "sqpmethod", nlp, opts)
             self._warm_solver = self.solver
         self.kind = spec.solver

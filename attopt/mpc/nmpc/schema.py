@@ -52,7 +52,8 @@ class WeightsModel(_Strict):
 class SolverModel(_Strict):
     """``solver``: method, QP backend, caps and tolerances."""
 
-    type: Literal["rti", "sqp_gauss_newton", "sqp_exact", "ipopt"] = "rti"
+    type: Literal["rti", "sqp_gauss_newton", "sqp_exact", "sqpmethod_gauss_newton",
+                  "ipopt"] = "rti"
     qp_backend: Literal["auto", "c", "daqp", "qpsolvers", "hpipm", "osqp"] = "auto"
     max_iterations: int = Field(50, ge=1)
     tolerance: float = Field(1e-8, gt=0)

@@ -35,12 +35,15 @@ class NMPCSolver(enum.Enum):
     SQP_GAUSS_NEWTON: the same Gauss-Newton QPs iterated to convergence (tolerance
     ``tolerance``, at most ``max_iterations``) on the selected ``qp_backend``.
     SQP_EXACT: CasADi ``sqpmethod`` with the exact Hessian of the Lagrangian.
+    SQPMETHOD_GAUSS_NEWTON: CasADi ``sqpmethod`` with the Gauss-Newton Hessian of the
+    least-squares cost (given through its ``hess_lag`` option; QP solver ``qrqp``).
     IPOPT: CasADi ``ipopt`` (interior point, exact Hessian).
     """
 
     RTI = "rti"
     SQP_GAUSS_NEWTON = "sqp_gauss_newton"
     SQP_EXACT = "sqp_exact"
+    SQPMETHOD_GAUSS_NEWTON = "sqpmethod_gauss_newton"
     IPOPT = "ipopt"
 
 
