@@ -3,7 +3,7 @@ name: nmpc_keep_out
 horizon: {intervals: 20, dt_s: 0.5}
 weights: {attitude: 100, rate: 10, input: 1, terminal_attitude: 1000, terminal_rate: 100,
           states: {h_w: 0.01}}
-solver: {type: sqp_gauss_newton, qp_backend: daqp, max_iterations: 30, tolerance: 1.0e-8}
+solver: {type: sqp_gauss_newton, qp_backend: auto, max_iterations: 30, tolerance: 1.0e-8}
 constraints:
   max_rate_deg_s: 2.0
   keep_out:

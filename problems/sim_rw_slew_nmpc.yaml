@@ -29,7 +29,7 @@ controller:
   nmpc:
     horizon: {intervals: 20, dt_s: 0.5}
     weights: {attitude: 100, rate: 10, input: 1, terminal_attitude: 1000, terminal_rate: 100}
-    solver: {type: rti, qp_backend: daqp}
+    solver: {type: rti, qp_backend: auto}
 sensors:
   gyro: {rate_hz: 10, arw_rad_sqrt_s: 1.0e-5, rrw_rad_s_sqrt_s: 1.0e-8, bias_deg_h: [2, -1, 3]}
   star_tracker: {rate_hz: 2, boresight_B: [0, 0, 1], sigma_cross_arcsec: 5,

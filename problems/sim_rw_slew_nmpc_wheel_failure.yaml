@@ -31,7 +31,7 @@ controller:
   nmpc:
     horizon: {intervals: 20, dt_s: 0.5}
     weights: {attitude: 100, rate: 10, input: 1, terminal_attitude: 1000, terminal_rate: 100}
-    solver: {type: rti, qp_backend: daqp}
+    solver: {type: rti, qp_backend: auto}
 faults:
   - {type: actuator_failure, actuator: reaction_wheels, index: 0, time_s: 8}
 sensors:

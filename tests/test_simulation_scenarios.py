@@ -425,6 +425,10 @@ def test_nmpc_slew_with_mekf_meets_its_requirement():
     assert s["pointing_error"]["met_after_settle"] is True           # 0.02 deg after 40 s
     assert s["counters"]["nmpc"]["statuses"] == {"solved": 161}
     assert s["counters"]["fallbacks"]["nmpc"] == 0
+    # the summary says which solver and QP engine flew (auto: C where a compiler is found)
+    from attopt.mpc.nmpc.compiled import have_compiler
+    assert s["counters"]["nmpc"]["solver"] == "rti"
+    assert s["counters"]["nmpc"]["qp_backend"] == ("c" if have_compiler() else "daqp")
     assert np.abs(r.input_block("tau_w")).max() <= 0.1 + 1e-12
 
 

@@ -48,7 +48,10 @@ class NMPCController(Controller):
     def counters(self) -> dict:
         n = self.nmpc
         ft = np.asarray(self.feedback_times)
-        return {"steps": n.n_steps, "fallbacks": n.n_fallbacks, "shifted_plan": n.n_shifted,
+        qb = n.qp_backend
+        return {"solver": n.spec.solver.value,
+                "qp_backend": None if qb is None else getattr(qb, "value", str(qb)),
+                "steps": n.n_steps, "fallbacks": n.n_fallbacks, "shifted_plan": n.n_shifted,
                 "safe_law": n.n_safe, "failures": n.n_failures, "statuses": dict(self.statuses),
                 "feedback_time_median_s": float(np.median(ft)) if len(ft) else None,
                 "feedback_time_p99_s": float(np.percentile(ft, 99)) if len(ft) else None}
