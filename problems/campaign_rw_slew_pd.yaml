@@ -2,6 +2,8 @@
 # mrpFeedback PD at 10 Hz): dispersed inertia (principal moments 5 %, axes 1 deg RMS), initial
 # attitude error (2 deg RMS about the nominal start), wheel torque capability, wheel
 # misalignment, and each wheel failing with probability 2 % at a random time in the first 100 s.
+# The flight software (PD gyroscopic term, QP allocator) knows the nominal spacecraft and
+# wheels (flight_software: nominal, the default): the dispersions change the truth only.
 # Requirement: pointing error after settle <= 0.05 deg for 99.73 % of the runs at 90 %
 # confidence (a zero-failure demonstration needs 852 runs).
 # Run:  attopt campaign problems/campaign_rw_slew_pd.yaml --runs 852 --out out/mc_rw_pd

@@ -83,3 +83,51 @@ def test_simulate_recreates_a_campaign_run(result, campaign_file, tmp_path):
     code = main(["simulate", str(ROOT / "problems" / "sim_detumble_bdot.yaml"), "--campaign",
                  str(campaign_file), "--run", "1", "--out", str(tmp_path / "x")])
     assert code == 2
+
+
+def test_flight_software_knows_the_nominal_and_the_truth_is_dispersed(campaign_file, tmp_path):
+    """Default ``flight_software: nominal``: every run's controller and allocator models are
+    the nominal file's, the truth's inertia and wheel torque are the drawn ones; ``drawn``
+    gives the flight software the drawn values; the re-created input file carries the
+    section, so it runs alone to the campaign's result."""
+    from attopt.campaign import reproduce
+    from attopt.scenario.loader import any_scenario_from_dict
+    from attopt.simulation.build import make_loop
+    nominal = yaml.safe_load(NOMINAL.read_text())
+    c = load_campaign(campaign_file)
+    d = c.draw(1).document
+    assert d["flight_software"] == {"spacecraft": nominal["spacecraft"],
+                                    "actuators": nominal["actuators"]}
+    assert d["spacecraft"]["inertia_kg_m2"] != nominal["spacecraft"]["inertia_kg_m2"]
+    sc = any_scenario_from_dict(d, "run1.yaml")
+    loop = make_loop(sc)
+    assert loop.controllers[0].I.tolist() == nominal["spacecraft"]["inertia_kg_m2"]
+    assert sc.problem.body.inertia_kg_m2.tolist() != nominal["spacecraft"]["inertia_kg_m2"]
+    t_nom = nominal["actuators"][0]["max_torque_Nm"]
+    assert (loop.allocation.spec.max_torque_Nm == t_nom).all()
+    hw = next(h for _, part, h in loop.hardware.items if part.name == "wheels")
+    assert (hw.spec.max_torque_Nm != t_nom).any()             # the truth's drawn torque
+    # perfect knowledge, on request
+    data = yaml.safe_load(campaign_file.read_text())
+    data["flight_software"] = "drawn"
+    p = tmp_path / "drawn.yaml"
+    p.write_text(yaml.safe_dump(data, sort_keys=False))
+    assert "flight_software" not in load_campaign(p).draw(1).document
+    # the drawn input file alone reproduces the run (its flight_software section included)
+    rec = reproduce(c, 1, tmp_path / "r1")
+    alone = yaml.safe_load((tmp_path / "r1" / "input.yaml").read_text())
+    assert alone["flight_software"] == d["flight_software"]
+    from attopt.simulation.run import simulate, summarise
+    s = summarise(simulate(any_scenario_from_dict(alone, "input.yaml")))
+    assert s["pointing_error"]["after_settle"]["max_deg"] == rec.figures["pointing_err_max_deg"]
+
+
+def test_flight_software_key_goes_with_simulate_campaigns(tmp_path):
+    from attopt.errors import SpecError
+    data = {"name": "x", "nominal": str(ROOT / "problems" / "campaign_single_axis_nominal.yaml"),
+            "kind": "slew", "seed": 1, "flight_software": "nominal"}
+    p = tmp_path / "x.yaml"
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(SpecError) as e:
+        load_campaign(p)
+    assert e.value.field == "flight_software"

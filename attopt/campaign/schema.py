@@ -279,6 +279,7 @@ class CampaignFile(StrictModel):
     seed: Annotated[int, Field(ge=0)]
     runs: Annotated[int, Field(ge=1, le=10_000_000)] = 100
     reseed: bool = True
+    flight_software: Optional[Literal["nominal", "drawn"]] = None
     overrides: Annotated[Dict[str, Any], Field(json_schema_extra={"magnitude": (0.0, 1e300)})] = {}
     dispersions: Dict[str, Distribution] = {}
     requirements: List[RequirementModel] = []

@@ -212,6 +212,15 @@ def campaign_from_dict(data, source: str = "<dict>", *, base_dir=None,
             doc = set_path(doc, parts, copy.deepcopy(value), field=f, create=True)
         except SpecError as err:
             raise err.located(source=source) from None
+    if m.flight_software is not None and m.kind != "simulate":
+        raise SpecError(f"flight_software goes with kind: simulate, not kind: {m.kind}",
+                        field="flight_software", source=source)
+    if m.kind == "simulate" and (m.flight_software or "nominal") == "nominal" \
+            and "flight_software" not in doc:
+        # the flight software knows the nominal spacecraft and actuators; the dispersions
+        # below change the truth only (the scenario's flight_software section)
+        doc["flight_software"] = {k: copy.deepcopy(doc[k]) for k in ("spacecraft", "actuators")
+                                  if k in doc}
     disp = []
     keys = {NOISE_STREAM: "<run noise seed>"}
     for path, model in m.dispersions.items():

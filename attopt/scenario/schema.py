@@ -324,6 +324,14 @@ class SimulationModel(_Strict):
     max_step_s: PosFloat = 0.02
 
 
+class FlightSoftwareModel(_Strict):
+    """What the flight software believes (closed loop): the spacecraft and actuator models of
+    the controller and the allocator, where they differ from the truth's."""
+
+    spacecraft: Optional[SpacecraftModel] = None
+    actuators: Optional[Annotated[List[ActuatorModel], Field(min_length=1)]] = None
+
+
 class ScenarioFile(_Strict):
     name: str
     description: str = ""
@@ -344,6 +352,7 @@ class ScenarioFile(_Strict):
     hardware: List[HardwareModel] = []
     faults: List[FaultModel] = []
     simulation: SimulationModel = SimulationModel()
+    flight_software: Optional[FlightSoftwareModel] = None
 
     @model_validator(mode="after")
     def _kind(self):
@@ -351,7 +360,8 @@ class ScenarioFile(_Strict):
             if self.attitude is None:
                 raise ValueError("an estimation scenario needs 'attitude' (the prescribed "
                                  "profile); a closed-loop scenario needs 'controller'")
-            extra = [k for k in ("spacecraft", "actuators", "initial", "manoeuvre")
+            extra = [k for k in ("spacecraft", "actuators", "initial", "manoeuvre",
+                                 "flight_software")
                      if getattr(self, k) is not None]
             if extra:
                 raise ValueError(f"{', '.join(extra)} belong to a closed-loop scenario, which "
@@ -381,7 +391,7 @@ _SECTIONS = [
     ("controller", "ControllerModel"), ("controller.pd", "PDModel"),
     ("controller.bdot", "BDotModel"), ("controller.momentum_dumping", "DumpingModel"),
     ("hardware[]", "HardwareModel"), ("faults[]", "FaultModel"),
-    ("simulation", "SimulationModel"),
+    ("simulation", "SimulationModel"), ("flight_software (closed loop)", "FlightSoftwareModel"),
 ]
 
 #: one line per key: what it means (units and defaults come from the models themselves)
@@ -403,7 +413,16 @@ KEY_DOCS = {
         "the controller: makes the file a closed-loop scenario (attopt simulate)",
         "manoeuvre": "what the controller flies", "hardware": "actuator hardware effects, one "
         "entry per actuator set", "faults": "injected faults", "simulation": "loop rate and "
-        "truth integration step"},
+        "truth integration step", "flight_software": "the flight software's own models of "
+        "the spacecraft and actuators (section below); absent: it knows the truth"},
+    "FlightSoftwareModel": {
+        "spacecraft": "the inertia the controllers use (PD gyroscopic term, NMPC prediction "
+        "model, slew_tracking's solved slew); absent: the truth's 'spacecraft'",
+        "actuators": "the actuator models of the controllers and the allocator (axes, limits); "
+        "the same sets, in the same order and of the same sizes as the truth's 'actuators'; "
+        "absent: the truth's. The hardware (what the actuators really give), the truth "
+        "dynamics and the sensors stay the top-level sections: a Monte Carlo campaign writes "
+        "the nominal values here and disperses the truth (docs/campaign-schema.md)"},
     "OrbitModel": {"altitude_km": "circular orbit altitude above the equatorial radius",
                    "inclination_deg": "inclination", "raan_deg": "right ascension of the "
                    "ascending node", "arg_latitude_deg": "argument of latitude at t = 0",

@@ -42,6 +42,9 @@ class SimulationScenario:
     gyro, sensors, mekf, initial_error_rad : navigation (``gyro``/``mekf`` None for truth)
     dt_s, substeps : loop period (s) and RK4 sub-steps per period
     record_every, settle_s, requirement_rad : output options
+    flight_problem, flight_plant : what the flight software believes (the ``flight_software``
+        section: the controllers' and the allocator's spacecraft and actuator models); the
+        truth's ``problem`` and ``plant`` without that section
     """
 
     name: str
@@ -63,6 +66,14 @@ class SimulationScenario:
     record_every: int
     settle_s: float
     requirement_rad: float | None
+    flight_problem: object = None
+    flight_plant: object = None
+
+    def __post_init__(self):
+        if self.flight_problem is None:  # no flight_software section: the FSW knows the truth
+            object.__setattr__(self, "flight_problem", self.problem)
+        if self.flight_plant is None:
+            object.__setattr__(self, "flight_plant", self.plant)
 
     def describe(self) -> str:
         """One-line summary (``attopt check``)."""
@@ -216,6 +227,7 @@ def build_simulation(m: S.ScenarioFile, data: dict, source: str) -> SimulationSc
     except SpecError as err:
         raise _rename(err, source) from None
     plant, x0 = _plant(problem, env, m)
+    flight_problem, flight_plant = _flight_software(m, data, source, env, problem, plant)
     sim = m.simulation
     loop_hz = sim.rate_hz
     dt = 1.0 / loop_hz
@@ -304,9 +316,45 @@ def build_simulation(m: S.ScenarioFile, data: dict, source: str) -> SimulationSc
         o.pointing_requirement_deg))
     sc = SimulationScenario(m.name, m.description, source, m.seed, m.duration_s, m, env,
                             problem, plant, x0, gyro, sensors, mekf, err0, dt, substeps,
-                            int(round(loop_hz / o.record_rate_hz)), o.settle_s, req)
+                            int(round(loop_hz / o.record_rate_hz)), o.settle_s, req,
+                            flight_problem, flight_plant)
     _hardware(sc)            # validates the hardware section against the actuators
     return sc
+
+
+def _flight_software(m: S.ScenarioFile, data: dict, source: str, env, problem, plant):
+    """``(problem, plant)`` of what the flight software believes: the truth's with the
+    ``flight_software`` section's spacecraft and/or actuators in place of the truth's; the
+    same actuator sets (types, order, sizes) as the truth, so that commands and states keep
+    the truth plant's layouts."""
+    fs = data.get("flight_software") if isinstance(data, dict) else None
+    if m.flight_software is None or not isinstance(fs, dict):
+        return problem, plant
+    d = dict(data)
+    for key in ("spacecraft", "actuators"):
+        if fs.get(key) is not None:
+            d[key] = fs[key]
+    from attopt.problem.loader import problem_from_dict
+    try:
+        fproblem = problem_from_dict(_problem_dict(m, d), source)
+    except SpecError as err:
+        err = _rename(err, source)
+        head = re.split(r"[.\[]", err.field or "")[0]
+        if head in ("spacecraft", "actuators"):
+            raise err.located(field_prefix="flight_software") from None
+        # the truth's other sections (initial wheel momenta, ...) do not fit these actuators
+        raise SpecError(f"must have the same actuator sets, in the same order and of the same "
+                        f"sizes, as the truth's 'actuators' ({err.field}: {err.message})",
+                        field="flight_software.actuators", source=source) from None
+    fplant, _ = _plant(fproblem, env, m)
+    same = (fplant.x_layout.names == plant.x_layout.names
+            and fplant.u_layout.names == plant.u_layout.names and fplant.n_x == plant.n_x
+            and fplant.n_u == plant.n_u)
+    if not same:
+        raise SpecError("must have the same actuator sets, in the same order and of the same "
+                        "sizes, as the truth's 'actuators'", field="flight_software.actuators",
+                        source=source)
+    return fproblem, fplant
 
 
 def _check_nmpc(d, source):
@@ -373,13 +421,14 @@ def _hardware(sc: SimulationScenario):
 
 
 def _allocation(sc: SimulationScenario):
+    """The torque allocation of the flight software (its actuator models)."""
     from attopt.actuators.body_torque import BodyTorqueSpec
     from attopt.actuators.cmg import CMGArraySpec
     from attopt.actuators.magnetorquers import MagnetorquerArraySpec
     from attopt.actuators.thrusters import ThrusterArraySpec
     from attopt.actuators.wheels import WheelArraySpec
     from attopt.simulation.loop import TorqueAllocation
-    p = sc.problem
+    p = sc.flight_problem
     c = sc.model.controller
     for cls, kind in ((WheelArraySpec, "wheels"), (CMGArraySpec, "cmg"),
                       (ThrusterArraySpec, "thrusters"), (BodyTorqueSpec, "body_torque"),
@@ -407,9 +456,10 @@ def make_loop(sc: SimulationScenario, solution=None):
     c = m.controller
     rng = np.random.default_rng(sc.seed)
     guidance = _guidance(sc)
-    wheels = _spec(sc.problem, WheelArraySpec)
-    mtq = _spec(sc.problem, MagnetorquerArraySpec)
-    J = np.asarray(sc.problem.body.inertia_kg_m2, dtype=float)
+    fsw = sc.flight_problem  # the controllers' and the allocator's models (flight_software)
+    wheels = _spec(fsw, WheelArraySpec)
+    mtq = _spec(fsw, MagnetorquerArraySpec)
+    J = np.asarray(fsw.body.inertia_kg_m2, dtype=float)
     ctrls = []
     if c.type == "pd":
         ctrls.append(C.MRPFeedback(c.pd.K_Nm, c.pd.P_Nms, Ki=c.pd.Ki_per_s,
@@ -420,7 +470,7 @@ def make_loop(sc: SimulationScenario, solution=None):
     elif c.type == "slew_tracking":
         if solution is None:
             from attopt.mpc.slew import solve
-            solution = solve(sc.problem)
+            solution = solve(fsw)
         tr = C.SlewTracking(solution, c.pd.K_Nm, c.pd.P_Nms, rate_hz=c.rate_hz)
         ctrls.append(tr)
         guidance = tr.reference

@@ -74,4 +74,7 @@ def nmpc_controller(sc, c, guidance, backend=None) -> NMPCController:
     if abs(spec.dt_s * c.rate_hz - 1) > 1e-9:
         raise SpecError(f"the NMPC runs at 1 / dt_s = {1 / spec.dt_s:g} Hz; set "
                         f"controller.rate_hz to it", field="controller.rate_hz")
-    return NMPCController(NMPC(sc.plant, spec, _reference(sc, guidance), backend=backend))
+    # the prediction model is the flight software's plant (flight_software section; the truth
+    # plant without it): same layouts, its own inertia and actuator models
+    return NMPCController(NMPC(sc.flight_plant, spec, _reference(sc, guidance),
+                               backend=backend))
