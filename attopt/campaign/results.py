@@ -57,23 +57,19 @@ class CampaignResult:
         return cls(campaign, recs, store)
 
     # ---- the table ----------------------------------------------------------------------------
+    def _names(self, part: str) -> list:
+        """The keys of ``part`` ("figures" or "params") over all runs, in first-seen order."""
+        return list(dict.fromkeys(k for r in self.records for k in r[part]))
+
     @property
     def figure_names(self) -> list:
-        names = []
-        for r in self.records:
-            for k in r["figures"]:
-                if k not in names:
-                    names.append(k)
-        return names
+        """Summary figures of the runs (columns of the table), in first-seen order."""
+        return self._names("figures")
 
     @property
     def param_names(self) -> list:
-        names = []
-        for r in self.records:
-            for k in r["params"]:
-                if k not in names:
-                    names.append(k)
-        return names
+        """Drawn parameters (dotted paths of the nominal file), in first-seen order."""
+        return self._names("params")
 
     def table(self):
         """The pandas DataFrame of the runs (sorted by run index)."""
