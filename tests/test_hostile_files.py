@@ -116,6 +116,17 @@ def _paths(doc, prefix=()):
     return out
 
 
+def _numeric_leaves():
+    """``(file, kind, document, path)`` for every numeric leaf (not a bool) of every shipped
+    file this module loads."""
+    for path, doc in [(f, d) for f, d in KNOWN if _kind(d) in MINE]:
+        kind = _kind(doc)
+        for where in _paths(doc):
+            v = _lookup(doc, list(where))
+            if not isinstance(v, bool) and isinstance(v, (int, float)):
+                yield path, kind, doc, where
+
+
 def _set(doc, path, value):
     node = doc
     for p in path[:-1]:
@@ -235,19 +246,14 @@ def test_structural_mutations_keep_the_contract(path, doc, data):
 
 def test_every_numeric_leaf_refuses_nan_inf_and_huge():
     """One rule for every number: NaN, Inf and 1e308 anywhere are refused, blamed on the key."""
-    for path, doc in [(f, d) for f, d in KNOWN if _kind(d) in MINE]:
-        kind = _kind(doc)
-        for where in _paths(doc):
-            v = _lookup(doc, list(where))
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                continue
-            for bad in (math.nan, math.inf, 1e308):
-                mutated = copy.deepcopy(doc)
-                _set(mutated, where, bad)
-                err = _load(kind, mutated, str(path))
-                assert isinstance(err, SpecError), (path.name, where, bad)
-                key = next(p for p in reversed(where) if isinstance(p, str))
-                assert key in str(err), (path.name, where, str(err))
+    for path, kind, doc, where in _numeric_leaves():
+        for bad in (math.nan, math.inf, 1e308):
+            mutated = copy.deepcopy(doc)
+            _set(mutated, where, bad)
+            err = _load(kind, mutated, str(path))
+            assert isinstance(err, SpecError), (path.name, where, bad)
+            key = next(p for p in reversed(where) if isinstance(p, str))
+            assert key in str(err), (path.name, where, str(err))
 
 
 # ----------------------------------------------------------------------------- reader bounds
@@ -489,17 +495,12 @@ def test_every_leaf_error_names_a_key_the_user_wrote():
     key of the document or a schema key under an existing mapping, never an internal name
     (``i_rad``, ``half_angle``, ``max_rate.max_rate``)."""
     refused = 0
-    for path, doc in [(f, d) for f, d in KNOWN if _kind(d) in MINE]:
-        kind = _kind(doc)
-        for where in _paths(doc):
-            v = _lookup(doc, list(where))
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                continue
-            for bad in (-1.0, 400.0):
-                mutated = copy.deepcopy(doc)
-                _set(mutated, where, bad)
-                out = _load(kind, mutated, str(path))   # asserts the naming contract
-                refused += isinstance(out, SpecError)
+    for path, kind, doc, where in _numeric_leaves():
+        for bad in (-1.0, 400.0):
+            mutated = copy.deepcopy(doc)
+            _set(mutated, where, bad)
+            out = _load(kind, mutated, str(path))   # asserts the naming contract
+            refused += isinstance(out, SpecError)
     assert refused > 50   # the sweep is not vacuous
 
 
