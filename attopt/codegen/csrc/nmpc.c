@@ -61,6 +61,26 @@ static int s_iwork[AQP_IWORK_SIZE(NMPC_NV, 0, NMPC_NROW1)];
 static at_real amax(at_real a, at_real b) { return a > b ? a : b; }
 static at_real clip(at_real v, at_real lo, at_real up) { return v < lo ? lo : (v > up ? up : v); }
 
+/* the feedback QPs: n variables in a box, the NMPC_NROW general rows, no equalities (H may be
+ * 0 when it is already factored in s_work) */
+static void ineq_qp(aqp_problem *P, int n, const at_real *H, const at_real *g,
+                    const at_real *lbx, const at_real *ubx, const at_real *A,
+                    const at_real *lbA, const at_real *ubA)
+{
+    P->n = n;
+    P->meq = 0;
+    P->m = NMPC_NROW;
+    P->H = H;
+    P->g = g;
+    P->Aeq = 0;
+    P->beq = 0;
+    P->lbx = lbx;
+    P->ubx = ubx;
+    P->A = NMPC_NROW > 0 ? A : 0;
+    P->lbA = NMPC_NROW > 0 ? lbA : 0;
+    P->ubA = NMPC_NROW > 0 ? ubA : 0;
+}
+
 /* 1 if the n entries are finite: v - v is 0 for a finite v and NaN for inf or NaN, so the
  * sums below are 0 exactly when every entry is finite (no branch per entry, four chains) */
 static int finite_n(const at_real *v, int n)
@@ -448,18 +468,8 @@ static int reduced_rounds(const aqp_settings *set, int prefactored, int *iters)
             s_lbAF[i] = s_lbA[i] - acc;
             s_ubAF[i] = s_ubA[i] - acc;
         }
-        PF.n = s_nfree;
-        PF.meq = 0;
-        PF.m = NMPC_NROW;
-        PF.H = 0;                      /* factored in s_work: aqp_solve needs no H */
-        PF.g = s_gF;
-        PF.Aeq = 0;
-        PF.beq = 0;
-        PF.lbx = s_lbF;
-        PF.ubx = s_ubF;
-        PF.A = NMPC_NROW > 0 ? s_LF : 0;
-        PF.lbA = NMPC_NROW > 0 ? s_lbAF : 0;
-        PF.ubA = NMPC_NROW > 0 ? s_ubAF : 0;
+        /* H factored in s_work: aqp_solve needs no H */
+        ineq_qp(&PF, s_nfree, 0, s_gF, s_lbF, s_ubF, s_LF, s_lbAF, s_ubAF);
         sf.lam = s_lam;
         if (aqp_solve(&PF, &sf, s_vF, s_work, s_iwork, &fi) != AQP_OK) {
             *iters += fi.iterations;
@@ -552,18 +562,7 @@ int nmpc_feedback(const at_real dx0[NMPC_NX], at_real *dX, at_real *dU, at_real 
         s_lbA[i] = s_lb0[i] - acc;
         s_ubA[i] = s_ub0[i] - acc;
     }
-    P.n = NMPC_NV;
-    P.meq = 0;
-    P.m = NMPC_NROW;
-    P.H = s_H;
-    P.g = s_g;
-    P.Aeq = 0;
-    P.beq = 0;
-    P.lbx = s_lbv;
-    P.ubx = s_ubv;
-    P.A = NMPC_NROW > 0 ? s_L : 0;
-    P.lbA = NMPC_NROW > 0 ? s_lbA : 0;
-    P.ubA = NMPC_NROW > 0 ? s_ubA : 0;
+    ineq_qp(&P, NMPC_NV, s_H, s_g, s_lbv, s_ubv, s_L, s_lbA, s_ubA);
     set.max_iter = NMPC_QP_MAX_ITER;
     set.factored = 1;
     status = -1;
