@@ -9,7 +9,8 @@ import pytest
 from attopt.dynamics.integrators import rk4_step_function
 from attopt.dynamics.plant import ExternalTorque, assemble_plant
 from attopt.errors import DimensionError, NonFiniteError, SpecError
-from attopt.mpc.nmpc import (AttitudeReference, Fallback, NMPC, NMPCSolver, StepStatus)
+from attopt.mpc.nmpc import (AttitudeReference, Fallback, NMPC, NMPCSolver, NMPCSpec,
+                             NMPCWeights, PointingReference, StepStatus)
 from attopt.mpc.nmpc.b2 import b2_plant, b2_spec, b2_target
 
 X0 = np.r_[0, 0, 0, 1.0, np.zeros(7)]
@@ -152,3 +153,35 @@ def test_spec_errors_name_the_field():
     with pytest.raises(SpecError) as e:
         NMPC(b2_plant(), _small(cmg_min_singularity=0.1), AttitudeReference(b2_target()))
     assert e.value.field == "cmg_min_singularity"
+
+
+@pytest.mark.parametrize("make, field", [
+    (lambda: NMPCSpec.from_dict({"constraints": {"max_rate_deg_s": [1.0, 2.0]}}),
+     "constraints.max_rate_deg_s"),
+    (lambda: NMPCSpec.from_dict({"constraints": {"max_rate_deg_s": -1.0}}),
+     "constraints.max_rate_deg_s"),
+    (lambda: NMPCSpec(max_rate_rad_s="abc"), "max_rate_rad_s"),
+    (lambda: NMPCWeights(states={"h_w": "x"}), "weights.states.h_w"),
+    (lambda: NMPCWeights(states=[1, 2]), "weights.states"),
+    (lambda: NMPCSpec.from_dict({"constraints": {"keep_out": [
+        {"boresight_B": [0, 0, 0], "direction_N": [1, 0, 0], "half_angle_deg": 10}]}}),
+     "constraints.keep_out[0].boresight_B"),
+    (lambda: NMPCSpec.from_dict({"constraints": {"keep_out": [
+        {"boresight_B": [0, 0, 1], "direction_N": [1, 0, 0], "half_angle_deg": 170,
+         "margin_deg": 20}]}}), "constraints.keep_out[0].half_angle_deg"),
+    (lambda: PointingReference([1, 0, 0], lambda t: np.tile([0, 0, 1.0], (np.size(t), 1)),
+                               rate_step_s=0.0), "rate_step_s"),
+    (lambda: PointingReference([1, 0, 0], lambda t: np.tile([0, 0, 1.0], (np.size(t), 1)),
+                               secondary_B=[np.nan, 0, 1]), "secondary_B"),
+    (lambda: AttitudeReference(b2_target(), actuator_states={"h_w": "abc"}),
+     "actuator_states.h_w"),
+    (lambda: NMPC(b2_plant(), b2_spec(horizon_intervals=4),
+                  AttitudeReference(b2_target(), actuator_states={"h_w": [1, 2]})),
+     "actuator_states.h_w"),
+])
+def test_bad_spec_and_reference_inputs_name_the_field(make, field):
+    """Malformed inputs are SpecErrors naming the key the user wrote, never a numpy error or
+    a NaN reference later on."""
+    with pytest.raises(SpecError) as e:
+        make()
+    assert field in str(e.value), str(e.value)

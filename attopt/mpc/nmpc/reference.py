@@ -14,7 +14,9 @@ from typing import Callable
 
 import numpy as np
 
-from attopt.dynamics.quaternion import (check_unit_quaternion, dcm_to_quat, quat_conj, quat_mul)
+from attopt.dynamics.quaternion import (check_unit_quaternion, dcm_to_quat, quat_conj,
+                                        quat_kinematics, quat_mul)
+from attopt.actuators._validate import finite_array
 from attopt.errors import DimensionError, SpecError
 
 __all__ = ["AttitudeReference", "TrajectoryReference", "PointingReference"]
@@ -34,7 +36,12 @@ def _fill_actuators(X, plant, states):
                             f"({', '.join(plant.x_layout.names[2:]) or 'none'})",
                             field=f"actuator_states.{name}")
         sl = plant.x_layout[name]
-        X[:, sl] = np.broadcast_to(np.asarray(v, dtype=float), (sl.stop - sl.start,))
+        n = sl.stop - sl.start
+        v = np.asarray(v, dtype=float)
+        if v.ndim > 1 or v.size not in (1, n):
+            raise DimensionError(f"expected 1 or {n} values for block '{name}', got {v.size}",
+                                 field=f"actuator_states.{name}")
+        X[:, sl] = np.broadcast_to(v.ravel() if v.ndim else v, (n,))
     return X
 
 
@@ -56,7 +63,12 @@ class AttitudeReference:
             raise DimensionError(f"omega_ref_B must be 3 finite numbers, got {self.omega_ref_B!r}",
                                  field="omega_ref_B")
         object.__setattr__(self, "omega_ref_B", w)
-        object.__setattr__(self, "actuator_states", dict(self.actuator_states or {}))
+        states = self.actuator_states or {}
+        if not isinstance(states, dict):
+            raise SpecError(f"expected a mapping state block name -> value, got {states!r}",
+                            field="actuator_states")
+        object.__setattr__(self, "actuator_states", {
+            str(k): finite_array(v, f"actuator_states.{k}") for k, v in states.items()})
 
     def sample(self, t, plant):
         """``(X_ref (K, n_x), U_ref (K, n_u))`` at times ``t`` (s)."""
@@ -119,13 +131,14 @@ class TrajectoryReference:
         a = ((tc - tn[i]) / (tn[i + 1] - tn[i]))[:, None]
         X = (1 - a) * self.X[i] + a * self.X[i + 1]
         h = (tn[i + 1] - tn[i])[:, None]
-        q0, q1 = self.X[i, :4], self.X[i + 1, :4]
-        d0 = 0.5 * quat_mul(q0, np.hstack([self.X[i, 4:7], np.zeros((i.size, 1))]))
-        d1 = 0.5 * quat_mul(q1, np.hstack([self.X[i + 1, 4:7], np.zeros((i.size, 1))]))
+        iq, iw = plant.x_layout["q_BN"], plant.x_layout["omega_B"]
+        q0, q1 = self.X[i, iq], self.X[i + 1, iq]
+        d0 = quat_kinematics(q0, self.X[i, iw])         # q_dot at the nodes (1/s)
+        d1 = quat_kinematics(q1, self.X[i + 1, iw])
         a2, a3 = a * a, a * a * a
         q = ((2 * a3 - 3 * a2 + 1) * q0 + (a3 - 2 * a2 + a) * h * d0 + (-2 * a3 + 3 * a2) * q1
              + (a3 - a2) * h * d1)
-        X[:, :4] = q / np.linalg.norm(q, axis=1, keepdims=True)
+        X[:, iq] = q / np.linalg.norm(q, axis=1, keepdims=True)
         # inputs: the interval containing t (a node time belongs to the interval it starts)
         j = np.searchsorted(tn, t + 1e-9 * max(1.0, abs(tn[-1])), side="right") - 1
         U = np.where(((j >= 0) & (j < tn.size - 1))[:, None],
@@ -161,10 +174,16 @@ class PointingReference:
         if s is None:
             s = np.eye(3)[int(np.argmin(np.abs(b)))]
         s = np.asarray(s, float)
-        if s.shape != (3,) or np.linalg.norm(np.cross(b, s)) < 1e-6:
+        if s.shape != (3,) or not np.all(np.isfinite(s)) or \
+                not np.linalg.norm(np.cross(b, s)) >= 1e-6:
             raise SpecError("secondary_B must be a 3-vector not parallel to the boresight",
                             field="secondary_B")
         object.__setattr__(self, "secondary_B", s / np.linalg.norm(s))
+        r = self.rate_step_s
+        if isinstance(r, bool) or not isinstance(r, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(r) or r <= 0:
+            raise SpecError(f"must be a finite number > 0 (s), got {r!r}", field="rate_step_s")
+        object.__setattr__(self, "rate_step_s", float(r))
         if self.secondary_N is None:
             t0 = self._target(np.zeros(1))[0]
             e = np.eye(3)[int(np.argmin(np.abs(t0)))]

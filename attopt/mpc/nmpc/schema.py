@@ -8,7 +8,7 @@ Keys carry their unit (``dt_s``, ``max_rate_deg_s`` / ``max_rate_rad_s``, ``half
 from __future__ import annotations
 
 import math
-from typing import Dict, List, Literal, Optional, Union
+from typing import Annotated, Dict, List, Literal, Optional, Union
 
 from pydantic import ConfigDict, Field, model_validator
 
@@ -17,7 +17,9 @@ from attopt.schema_base import StrictModel
 
 __all__ = ["NMPCFile", "spec_from_dict"]
 
-Vec3 = List[float]
+Vec3 = Annotated[List[float], Field(min_length=3, max_length=3)]
+PosFloat = Annotated[float, Field(gt=0)]
+PosVec3 = Annotated[List[PosFloat], Field(min_length=3, max_length=3)]
 
 
 class _Strict(StrictModel):
@@ -74,8 +76,8 @@ class KeepOutModel(_Strict):
 class ConstraintsModel(_Strict):
     """``constraints`` beyond the plant's own bounds."""
 
-    max_rate_deg_s: Optional[Union[float, Vec3]] = None
-    max_rate_rad_s: Optional[Union[float, Vec3]] = None
+    max_rate_deg_s: Optional[Union[PosFloat, PosVec3]] = None
+    max_rate_rad_s: Optional[Union[PosFloat, PosVec3]] = None
     keep_out: List[KeepOutModel] = []
     cmg_min_singularity: Optional[float] = Field(None, ge=0)
 
@@ -128,11 +130,19 @@ def spec_from_dict(data, source: str = "<dict>"):
     from attopt.problem.loader import validate_file_model
     m = validate_file_model(NMPCFile, data, source)
     w = m.weights
+    cones = []
+    for i, c in enumerate(m.constraints.keep_out):
+        try:
+            cones.append(KeepOutCone(c.boresight_B, c.direction_N,
+                                     math.radians(c.half_angle_deg), math.radians(c.margin_deg),
+                                     c.name or f"keep_out[{i}]"))
+        except SpecError as err:  # named by the key the file wrote (degrees)
+            f = (err.field or "").replace("_rad", "_deg")
+            raise SpecError(err.message.replace("half angle", "half_angle_deg"),
+                            field=f"constraints.keep_out[{i}].{f}" if f else
+                            f"constraints.keep_out[{i}]", source=source) from None
+    cones = tuple(cones)
     try:
-        cones = tuple(
-            KeepOutCone(c.boresight_B, c.direction_N, math.radians(c.half_angle_deg),
-                        math.radians(c.margin_deg), c.name or f"keep_out[{i}]")
-            for i, c in enumerate(m.constraints.keep_out))
         return NMPCSpec(
             horizon_intervals=m.horizon.intervals, dt_s=m.horizon.dt_s,
             rk4_substeps=m.horizon.rk4_substeps,
@@ -147,4 +157,7 @@ def spec_from_dict(data, source: str = "<dict>"):
             fallback=FallbackLaw(m.fallback.rate_gain_1_s, m.fallback.max_shifted_steps),
             quaternion_tolerance=m.quaternion_tolerance, compiled=m.solver.compiled)
     except SpecError as err:
+        if err.field == "max_rate_rad_s":   # the key the file wrote
+            key = "max_rate_deg_s" if m.constraints.max_rate_deg_s is not None else err.field
+            raise SpecError(err.message, field=f"constraints.{key}", source=source) from None
         raise err.located(source=source) from None

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from attopt.actuators._validate import finite_array, per_actuator
 from attopt.errors import SpecError
 
 __all__ = ["NMPCSolver", "QPBackend", "NMPCWeights", "KeepOutCone", "FallbackLaw", "NMPCSpec"]
@@ -123,12 +124,16 @@ class NMPCWeights:
             val = getattr(self, name)
             items = val.items() if isinstance(val, dict) else tuple(val)
             out = []
-            for k, w in items:
+            for item in items:
+                if not (isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str)):
+                    raise SpecError(f"expected state block name -> weight, got {item!r}",
+                                    field=f"weights.{name}")
+                k, w = item
                 if k in ("q_BN", "omega_B"):
                     raise SpecError("q_BN and omega_B are weighted by attitude/rate",
                                     field=f"weights.{name}.{k}")
-                arr = np.atleast_1d(np.asarray(w, dtype=float))
-                if arr.ndim != 1 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+                arr = np.atleast_1d(finite_array(w, f"weights.{name}.{k}"))
+                if arr.ndim != 1 or np.any(arr < 0):
                     raise SpecError(f"expected weights >= 0, got {w!r}", field=f"weights.{name}.{k}")
                 out.append((str(k), tuple(float(x) for x in arr)))
             object.__setattr__(self, name, tuple(out))
@@ -243,11 +248,8 @@ class NMPCSpec:
         s(self, "qp_max_iterations", _int(self.qp_max_iterations, "qp_max_iterations", lo=1))
         s(self, "soft_penalty", _num(self.soft_penalty, "soft_penalty", positive=True))
         s(self, "soft_quadratic", _num(self.soft_quadratic, "soft_quadratic", positive=True))
-        if self.max_rate_rad_s is not None:
-            r = np.broadcast_to(np.asarray(self.max_rate_rad_s, dtype=float), (3,))
-            if not np.all(np.isfinite(r)) or np.any(r <= 0):
-                raise SpecError(f"expected positive rate limits, got {self.max_rate_rad_s!r}",
-                                field="max_rate_rad_s")
+        if self.max_rate_rad_s is not None:  # one limit for all axes, or one per axis
+            r = per_actuator(self.max_rate_rad_s, 3, "max_rate_rad_s", unit="rad/s")
             s(self, "max_rate_rad_s", tuple(float(x) for x in r))
         cones = tuple(self.keep_out)
         for i, c in enumerate(cones):
