@@ -226,6 +226,15 @@ def test_pwm_impulse_and_minimum_impulse_bit():
     assert U[1].sum() * h == pytest.approx(0.0)          # below half the MIB: off
     U = hw.apply([0.3, 0.015], 0.0, None, None, 1.0, 100)
     assert U[1].sum() * h == pytest.approx(0.02)         # rounded up to the MIB
+    # a MIB that the sub-step rounding alone cannot mimic (0.025 N s, 0.005 s sub-steps):
+    # 0.010 N s (>= 2 sub-steps of pulse) is below half the MIB -> off; 0.015 -> the full MIB
+    spec = ThrusterSetSpec(np.array([[1.0, -1.0], [0.0, 0.0], [0.0, 0.0]]),
+                           np.array([[0.0, 0.0], [1.0, 1.0], [0.0, 0.0]]), max_thrust_N=1.0,
+                           min_impulse_bit_Ns=0.025, require_three_axis=False)
+    hw = ActuatorHardware("thrusters", "F", spec, np.zeros(2), np.ones(2), modulation="pwm")
+    U = hw.apply([0.010, 0.015], 0.0, None, None, 1.0, 200)
+    assert U[0].sum() * 0.005 == pytest.approx(0.0)
+    assert U[1].sum() * 0.005 == pytest.approx(0.025)
 
 
 def test_pwpf_state_carries_across_periods():

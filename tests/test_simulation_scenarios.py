@@ -631,3 +631,22 @@ def test_nmpc_wheel_failure_scenario_still_converges():
     assert s["pointing_error"]["met_after_settle"] is True          # 0.02 deg after 100 s
     assert np.all(r.input_block("tau_w")[r.t_s > 8.05, 0] == 0.0)
     assert s["counters"]["nmpc"]["statuses"].get("solved", 0) == s["counters"]["nmpc"]["steps"]
+
+
+def _thruster_pd(mib_Ns):
+    """The PD slew flown by the 12 thrusters of problems/thruster_min_propellant.yaml, PWM."""
+    thr = yaml.safe_load((PROBLEMS / "thruster_min_propellant.yaml").read_text())["actuators"]
+    thr[0]["min_impulse_bit_Ns"] = mib_Ns
+    d = variant(_load("sim_rw_slew_pd.yaml"), duration_s=2, output__settle_s=1,
+                actuators=thr, controller__allocator="qp")
+    d["hardware"] = [{"actuator": "thrusters", "modulation": "pwm"}]
+    d["initial"].pop("wheel_momentum_Nms", None)
+    return d
+
+
+def test_pwm_minimum_pulse_longer_than_the_loop_period_is_refused_at_load():
+    # 0.05 N s on 1 N thrusters is a 0.05 s pulse: fits the 0.1 s loop period; 0.2 does not
+    any_scenario_from_dict(_thruster_pd(0.05), "mib.yaml")
+    with pytest.raises(SpecError) as e:
+        any_scenario_from_dict(_thruster_pd(0.2), "mib.yaml")
+    assert e.value.field == "hardware[0].modulation" and "0.2 s" in str(e.value)

@@ -409,6 +409,13 @@ def _hardware(sc: SimulationScenario):
             if hm.modulation != "none" and part.name != "thrusters":
                 raise SpecError("PWM/PWPF modulation is for thrusters",
                                 field=f"hardware[{i}].modulation")
+            if hm.modulation == "pwm":
+                tmin = np.max(getattr(specs.get(part.name), "min_on_time_s", 0.0))
+                if tmin > sc.dt_s * (1 + 1e-12):
+                    raise SpecError(f"the thrusters' minimum pulse (MIB / F_max = {tmin:g} s) "
+                                    f"is longer than the {sc.dt_s:g} s loop period: PWM cannot "
+                                    "deliver it (lower simulation.rate_hz for a longer period, or "
+                                    "lower min_impulse_bit_Ns)", field=f"hardware[{i}].modulation")
             if hm.modulation == "pwpf":
                 try:
                     kw["pwpf"] = PWPFModulator(hm.pwpf_Km, hm.pwpf_Tm_s, hm.pwpf_u_on,

@@ -104,8 +104,8 @@ class ActuatorHardware:
         h = dt_s / substeps
         if self.modulation == "pwm":
             from attopt.actuators.thrusters import pwm_on_times
-            tmin = self.spec.min_on_time_s() if callable(getattr(self.spec, "min_on_time_s",
-                                                                 None)) else 0.0
+            # the spec's minimum pulse MIB / F_max (s, per thruster; a property), 0 without one
+            tmin = getattr(self.spec, "min_on_time_s", 0.0)
             ton = pwm_on_times(u, fmax, dt_s, tmin)
             # on for the first round(t_on / h) sub-steps: impulse quantised to the sub-step
             k = np.round(ton / h).astype(int)
