@@ -46,7 +46,7 @@ from attopt.errors import SpecError
 
 __all__ = ["OUTPUT_ROOT", "MAX_NAME_LENGTH", "sanitise_name", "default_output_dir",
            "prepare_output_dir", "atomic_output_dir", "atomic_file", "write_json", "write_histories", "write_arrays",
-           "column_names", "unit_suffix", "jsonable"]
+           "column_names", "unit_suffix", "jsonable", "isatty"]
 
 OUTPUT_ROOT = Path("results")
 """Parent of the default output folders (relative to the working directory)."""
@@ -377,3 +377,11 @@ def write_histories(path_stem, columns: dict, *, csv: bool = True, npz: bool = T
                    delimiter=",", header=",".join(names), comments="", fmt="%.12g")
         written.append(stem.with_suffix(".csv"))
     return written
+
+
+def isatty(stream) -> bool:
+    """Whether ``stream`` is a terminal (False for a closed or replaced stream)."""
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False

@@ -326,7 +326,8 @@ def _progress(total, initial, failures, enabled):
         from tqdm import tqdm
     except ImportError:  # pragma: no cover - tqdm is a dependency
         return None
-    if not enabled or not sys.stderr.isatty():
+    from attopt.io import isatty
+    if not enabled or not isatty(sys.stderr):
         return None
 
     class _Bar(tqdm):

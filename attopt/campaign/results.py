@@ -143,7 +143,8 @@ class CampaignResult:
             name = q.name or f"{q.figure} {'<=' if q.max is not None else '>='} " \
                              f"{q.max if q.max is not None else q.min:g}"
             p = q.percentile / 100.0
-            if q.figure not in df.columns or q.figure.startswith("draw."):
+            if q.figure not in df.columns or q.figure.startswith("draw.") \
+                    or q.figure in _BASE:   # bookkeeping columns (status, detail, ...) are not figures
                 out.append({"name": name, "figure": q.figure, "passed": False,
                             "detail": f"no figure '{q.figure}' in the results (figures: "
                                       f"{', '.join(self.figure_names) or 'none'})"})

@@ -203,8 +203,8 @@ def campaign_from_dict(data, source: str = "<dict>", *, base_dir=None,
     created = []
     for path, value in m.overrides.items():
         f = f"overrides.{path}"
-        parts = parse_path(path, field=f)
         try:
+            parts = parse_path(path, field=f)
             from attopt.campaign.paths import get_path
             parent = get_path(doc, parts[:-1], field=f)
             if isinstance(parent, dict) and parts[-1] not in parent:

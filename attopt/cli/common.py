@@ -28,7 +28,7 @@ import logging
 import sys
 from pathlib import Path
 
-from attopt.io import default_output_dir, prepare_output_dir
+from attopt.io import default_output_dir, isatty, prepare_output_dir
 
 __all__ = ["verbosity_parent", "add_output_options", "output_dir", "configure_logging",
            "reset_logging", "SubcommandAdder"]
@@ -104,7 +104,7 @@ def configure_logging(verbose: int = 0, quiet: bool = False, stream=None) -> int
         level = logging.ERROR
     elif verbose >= 2:
         level = logging.DEBUG
-    elif verbose == 1 or _isatty(stream):
+    elif verbose == 1 or isatty(stream):
         level = logging.INFO
     else:
         level = logging.WARNING
@@ -149,8 +149,3 @@ def reset_logging() -> None:
     logging.captureWarnings(False)
 
 
-def _isatty(stream) -> bool:
-    try:
-        return bool(stream.isatty())
-    except (AttributeError, ValueError):
-        return False

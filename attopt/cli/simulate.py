@@ -20,7 +20,8 @@ import json
 import sys
 
 from attopt.cli.common import add_output_options, add_result_options, output_dir
-from attopt.io import jsonable
+from attopt.errors import SpecError
+from attopt.io import isatty, jsonable
 
 
 def register(sub):
@@ -40,13 +41,6 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def _tty() -> bool:
-    try:
-        return bool(sys.stderr.isatty())
-    except (AttributeError, ValueError):
-        return False
-
-
 def run(args) -> int:
     """Run the command; returns the exit code (see the module docstring)."""
     from attopt.simulation.build import SimulationScenario
@@ -54,18 +48,22 @@ def run(args) -> int:
     if args.campaign is not None or args.run is not None:   # one run of a campaign
         from attopt.campaign import scenario_of_run
         sc = scenario_of_run(args.campaign, args.run, nominal=args.file)
+        if not isinstance(sc, SimulationScenario):
+            raise SpecError("attopt simulate re-creates runs of closed-loop campaigns (kind: "
+                            "simulate); for this campaign use attopt campaign FILE --run I "
+                            "--out DIR", field="--campaign")
     else:
         sc = SimulationScenario.from_yaml(args.file)      # all validation first
     out = output_dir(args, sc.name)                   # then --out, before the run
-    progress = _tty() and not getattr(args, "quiet", False)
+    progress = isatty(sys.stderr) and not getattr(args, "quiet", False)
     r = simulate(sc, progress=progress)
     if args.animate and args.no_plots:
         print("attopt simulate: --animate ignored with --no-plots", file=sys.stderr)
     s = r.save(out, plots=not args.no_plots, force=args.force, animate=args.animate)
+    pe = s["pointing_error"]
     if args.json:
         print(json.dumps(jsonable(s), indent=2))
     else:
-        pe = s["pointing_error"]
         after = pe["after_settle"] or {}
         print(f"{args.file}: '{s['scenario']}', {s['duration_s']:g} s simulated in "
               f"{s['wall_time_s']:.3g} s -> {out}")
@@ -77,7 +75,7 @@ def run(args) -> int:
                       is not None else "never settled)") if pe.get("requirement_deg") else ""))
         print(f"  final rate {s['rate']['final_deg_s']:.3g} deg/s; fallbacks "
               f"{s['counters']['fallbacks']}")
-    if s["pointing_error"].get("met_after_settle") is False:
+    if pe.get("met_after_settle") is False:
         print(f"attopt simulate: pointing requirement {pe['requirement_deg']:g} deg not met "
               "after settle_s", file=sys.stderr)
         return 1

@@ -125,9 +125,12 @@ def format_validation_error(err: ValidationError, root: type, source: str) -> Sp
                 text = "expected a mapping of keys"
             got = e.get("input")
             msg = text if e["type"] == "value_error" else f"{text} (got {excerpt(got)})"
-            if e["type"] == "union_tag_invalid":
+            if e["type"] == "union_tag_invalid":   # the union's own tags (actuators, sensors)
                 tag = got.get("type") if isinstance(got, dict) else got
-                msg = f"unknown actuator type {excerpt(tag)}; expected one of: {_ACTUATOR_TYPES}"
+                expected = (e.get("ctx") or {}).get("expected_tags") or _ACTUATOR_TYPES
+                what = ("actuator" if "actuators" in field else
+                        "sensor" if "sensors" in field else "entry")
+                msg = f"unknown {what} type {excerpt(tag)}; expected one of: {expected}"
         first_field = first_field or field
         lines.append((field, msg))
     # a misspelt required key shows up twice ("unknown key 'duraton_s'; did you mean

@@ -32,6 +32,8 @@ Every sensor rate must divide the gyro rate (the gyro clock drives the filter).
 """
 from __future__ import annotations
 
+import math
+
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -201,6 +203,8 @@ def build_sensors(sen: S.SensorsModel, clock_hz: float, clock_name: str = "the g
     divide ``clock_hz`` (the gyro rate of an estimation scenario, the loop rate of a closed
     loop)."""
     def _check(rate, field):
+        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+            raise SpecError(f"must be a rate > 0 (Hz), got {rate!r}", field=field)
         ratio = clock_hz / rate
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise SpecError(f"{rate:g} Hz must divide {clock_name} {clock_hz:g} Hz (the "
