@@ -122,11 +122,9 @@ def test_run_seed_is_the_spawned_child():
         a = run_seed_sequence(11, i)
         assert a.spawn_key == children[i].spawn_key == (i,)
         np.testing.assert_array_equal(a.generate_state(4), children[i].generate_state(4))
-    # a dispersion's stream is the grandchild keyed by its path
+    # a dispersion's stream is keyed by its path, apart from the run's noise stream (the drawn
+    # values of that stream are checked against a hand-made generator below)
     k = stream_key("actuators[0].max_torque_Nm")
-    g = children[7].spawn(1)  # spawn_key (7, 0): not ours, just the same mechanism
-    assert g[0].spawn_key == (7, 0)
-    assert np.random.SeedSequence(11, spawn_key=(7, k)).spawn_key == (7, k)
     assert k != NOISE_STREAM
 
 

@@ -1,13 +1,14 @@
 """The C wheel allocator (``attopt/codegen/csrc/alloc.c``) equals the Python WheelAllocator."""
-import shutil
 
 import numpy as np
 import pytest
 
+from attopt.mpc.nmpc.compiled import have_compiler
+
 from attopt.actuators import WheelArraySpec
 from attopt.mpc.allocation import WheelAllocator
 
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+pytestmark = pytest.mark.skipif(not have_compiler(),
                                 reason="no C compiler (apt-get install gcc)")
 
 SPEC = WheelArraySpec.pyramid4(spin_inertia_kg_m2=0.01, max_torque_Nm=0.1, max_momentum_Nms=2.0)

@@ -6,11 +6,13 @@ import subprocess
 import numpy as np
 import pytest
 
+from attopt.mpc.nmpc.compiled import have_compiler
+
 from attopt.actuators import WheelArraySpec
 from attopt.estimation.mekf import MEKFConfig
 from attopt.mpc.allocation import WheelAllocator
 
-HAVE_CC = shutil.which("cc") is not None or shutil.which("gcc") is not None
+HAVE_CC = have_compiler()
 INSTALL = "apt-get install -y gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-user"
 pytestmark = pytest.mark.skipif(not HAVE_CC, reason="no C compiler (apt-get install gcc)")
 needs_arm = pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,

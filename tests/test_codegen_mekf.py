@@ -1,8 +1,9 @@
 """The C MEKF (``attopt/codegen/csrc/mekf.c``) equals the Python MEKF call by call."""
-import shutil
 
 import numpy as np
 import pytest
+
+from attopt.mpc.nmpc.compiled import have_compiler
 
 from attopt.dynamics.quaternion import quat_mul
 from attopt.errors import NonFiniteError, SpecError
@@ -10,7 +11,7 @@ from attopt.estimation.mekf import MEKF, MEKFConfig
 from attopt.estimation.synthetic import (constant_rate_run, small_rotation_quat,
                                          star_tracker_quaternions)
 
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+pytestmark = pytest.mark.skipif(not have_compiler(),
                                 reason="no C compiler (apt-get install gcc)")
 
 RATE = np.deg2rad(0.1) * np.array([0.6, 0.0, 0.8])

@@ -1,11 +1,12 @@
 """The generated C QP solver (Goldfarb-Idnani, ``attopt/codegen/csrc/aqp.c``) against DAQP."""
-import shutil
 
 import numpy as np
 import pytest
+
+from attopt.mpc.nmpc.compiled import have_compiler
 import qpsolvers
 
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+pytestmark = pytest.mark.skipif(not have_compiler(),
                                 reason="no C compiler (apt-get install gcc)")
 
 

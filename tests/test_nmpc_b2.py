@@ -88,7 +88,6 @@ def test_converged_first_step_equals_independent_ipopt(solver, start):
 def _closed_loop(spec, steps=120):
     plant = b2_plant()
     ctl = NMPC(plant, spec, AttitudeReference(b2_target()))
-    sim = rk4_step_function(plant.ode, 10)
     x = np.r_[0, 0, 0, 1.0, np.zeros(7)]
     errs, us = [], []
     fine = rk4_step_function(plant.ode, 1)
@@ -96,10 +95,9 @@ def _closed_loop(spec, steps=120):
         r = ctl.step(0.5 * k, x)
         assert np.all(r.u <= 0.1 + 1e-12) and np.all(r.u >= -0.1 - 1e-12)
         us.append(r.u)
-        for m in range(10):  # dense plant trajectory (0.05 s), same RK4 as one sim step
+        for m in range(10):  # the plant: RK4 in 10 sub-steps of 0.05 s, dense for the checks
             x = np.asarray(fine(x, r.u, 0.5 * k + 0.05 * m, 0.05)).ravel()
             errs.append(np.degrees(quat_angle(quat_error(b2_target(), x[:4]))))
-    del sim
     errs = np.array(errs)
     t = 0.05 * np.arange(1, errs.size + 1)
     above = np.flatnonzero(errs >= 0.1)

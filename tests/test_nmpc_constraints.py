@@ -102,7 +102,7 @@ def test_cmg_pyramid_singularity_bound_respected():
 
 
 def test_magnetorquers_and_wheels_controller():
-    spec_cls = getattr(mtq, "MagnetorquerArraySpec", None) or getattr(mtq, "MagnetorquerSpec")
+    spec_cls = mtq.MagnetorquerArraySpec
     orbit = KeplerOrbit.circular(500e3, np.deg2rad(97.4))
     wheels = WheelArraySpec.orthogonal3(spin_inertia_kg_m2=1e-3, max_torque_Nm=0.005,
                                         max_momentum_Nms=0.05)

@@ -416,7 +416,8 @@ def test_environment_torques_closed_forms():
     s_B = quat_rotate_to_body(q, s_N / np.linalg.norm(s_N))
     rcp = np.array([0.1, 0.0, -0.05])
     T = np.asarray(solar_pressure(s_N, 2.0, rcp, 0.4).fn(q, np.zeros(3), t)).ravel()
-    np.testing.assert_allclose(T, np.cross(rcp, -4.54e-6 * 2.0 * 1.4 * s_B), rtol=2e-3)
+    P = 1361.0 / 299792458.0          # solar constant / c (N/m^2), the model's stated value
+    np.testing.assert_allclose(T, np.cross(rcp, -P * 2.0 * 1.4 * s_B), rtol=1e-10)
     # aerodynamic: r_cp x (-1/2 rho Cd A |v| v_B)
     T = np.asarray(aerodynamic_drag(orbit, 1.5, rcp, 2.2, density_kg_m3=1e-12).fn(
         q, np.zeros(3), t)).ravel()

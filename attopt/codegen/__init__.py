@@ -16,7 +16,6 @@ function on random inputs.
 """
 from __future__ import annotations
 
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -60,10 +59,9 @@ def generate(functions, out_dir, *, name: str | None = None) -> Path:
 
 def compile_shared(c_file, *, cc: str | None = None, flags=("-O2", "-fPIC", "-shared")) -> Path:
     """Compile generated C into a shared library beside it (``.so``); returns its path."""
+    from attopt.codegen.build import find_cc
     c_file = Path(c_file)
-    cc = cc or shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        raise CodegenError("no C compiler (cc/gcc) found on PATH")
+    cc = find_cc(cc)               # the one compiler look-up ($CC, cc, gcc, clang)
     so = c_file.with_suffix(".so")
     res = subprocess.run([cc, *flags, str(c_file), "-o", str(so), "-lm"], capture_output=True,
                          text=True)

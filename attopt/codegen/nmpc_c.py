@@ -148,9 +148,9 @@ def nmpc_sources(form, *, spec=None, safe_law=None, x_ref=None, u_ref=None, plan
     if plant_step is not None:
         pstep = dense_function(plant_step, "attopt_plant_step")
         fns.append(pstep)
-    lo = np.concatenate([np.tile(form.h_lo, N), np.tile(form.c_lo, N), np.full(N * ns, -np.inf)])
-    up = np.concatenate([np.tile(form.h_up, N), np.tile(form.c_up, N), np.tile(form.cs_up, N)])
-    keep = np.isfinite(lo) | np.isfinite(up)
+    from attopt.mpc.nmpc.rti import Condenser
+    lo, up = Condenser.row_bounds(form)   # the Python QP's rows, in its order
+    keep = Condenser.keep_mask(form)
     index = np.where(keep, np.cumsum(keep) - 1, -1)
     nrow = int(keep.sum())
     iq, iw = 0, 4   # q_BN and omega_B blocks lead every plant layout (attopt.dynamics.plant)

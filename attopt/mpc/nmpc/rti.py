@@ -154,11 +154,11 @@ def condensed_qp_function(form, prepare: ca.Function | None = None) -> ca.Functi
             for j in range(ns):
                 S[j, (k - 1) * ns + j] = -1.0
         Ls.append(S)
-    keep = Condenser._keep_mask(form)
+    keep = Condenser.keep_mask(form)
     idx = [int(i) for i in np.flatnonzero(keep)]
     Lf = ca.vertcat(*Lfull)[idx, :] if Lfull else ca.MX(0, nc)
     LS = ca.vertcat(*Ls)[idx, :] if Ls else ca.DM(0, N * ns)
-    lo, up = Condenser._row_bounds(form)
+    lo, up = Condenser.row_bounds(form)
     l = Lf[:, nc - 1]
     L = ca.horzcat(Lf[:, iU], LS)
     lbv = ca.vertcat(ca.vec(ca.repmat(ca.DM(f.u_lo), 1, N) - U), ca.DM.zeros(N * ns))
@@ -238,8 +238,8 @@ class Condenser:
         self._sl = [slice(int(offs[i]), int(offs[i + 1])) for i in range(len(sizes))]
         self.n_col = ncol = nx + N * nu + 1
         self.n_v = n_v = N * nu + N * ns
-        lo, up = self._row_bounds(form)
-        self.keep = keep = self._keep_mask(form)
+        lo, up = self.row_bounds(form)
+        self.keep = keep = self.keep_mask(form)
         self.lo, self.up = lo[keep], up[keep]
         self.iX = slice(0, nx)
         self.iU = slice(nx, nx + N * nu)
@@ -278,7 +278,7 @@ class Condenser:
         self._bd = ((kk * nu + ii) * n_v + kk * nu + jj).ravel()
 
     @staticmethod
-    def _row_bounds(form):
+    def row_bounds(form):
         """Bounds of all general rows (before dropping): h (k = 0..N-1), c, cs (k = 1..N)."""
         N = form.N
         lo = np.concatenate([np.tile(form.h_lo, N), np.tile(form.c_lo, N),
@@ -288,9 +288,9 @@ class Condenser:
         return lo, up
 
     @staticmethod
-    def _keep_mask(form):
+    def keep_mask(form):
         """Rows kept in the QP: those with at least one finite bound."""
-        lo, up = Condenser._row_bounds(form)
+        lo, up = Condenser.row_bounds(form)
         return np.isfinite(lo) | np.isfinite(up)
 
     def evaluate(self, Xbar, Ubar, P):
