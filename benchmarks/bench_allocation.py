@@ -1,4 +1,4 @@
-"""B3 (shared/BENCHMARKS.md): four-wheel pyramid allocation with limits.
+"""B3 (docs/benchmarks.md): four-wheel pyramid allocation with limits.
 
 A as in B2 (a = 1/sqrt(3)), |u_i| <= 0.1 N m, 10,000 commanded body torques drawn with a fixed
 seed uniformly in |T_j| <= 0.25 N m. attopt's convention: the wheels' body torque is ``-A u``

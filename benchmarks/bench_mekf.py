@@ -1,4 +1,4 @@
-"""B5 -- MEKF step (shared/BENCHMARKS.md).
+"""B5 -- MEKF step (docs/benchmarks.md).
 
 Gyro at 10 Hz (ARW 1e-5 rad/s^1/2, RRW 1e-8 rad/s^3/2), star tracker at 1 Hz (1e-5 rad per axis),
 one hour of a 0.1 deg/s slew, fixed seed. Prints microseconds per propagate and per update

@@ -1,4 +1,4 @@
-"""Benchmark B2 (shared/BENCHMARKS.md, RW4-NMPC): closed-loop NMPC with four reaction wheels.
+"""Benchmark B2 (docs/benchmarks.md, RW4-NMPC): closed-loop NMPC with four reaction wheels.
 
 Every solver option of ``attopt.mpc.nmpc`` (RTI on each QP backend, Gauss-Newton SQP, sqpmethod
 with the exact and with the Gauss-Newton Hessian, IPOPT) and do-mpc on the identical problem, in the same run: same model
@@ -57,6 +57,12 @@ class _Attopt:
     @property
     def fallbacks(self):
         return self.ctl.n_fallbacks
+
+    @property
+    def solver_calls(self):
+        """(QPs, QPs that reached the QP solver) of the last run, where the engine counts."""
+        e = self.ctl.backend
+        return (e.n_qps, e.n_solver_calls) if hasattr(e, "n_solver_calls") else None
 
 
 class _FullC:
@@ -173,6 +179,7 @@ def closed_loop(ctl, repeat=1):
         "iters_mean": float(np.mean(its)), "iters_max": int(np.max(its)),
         "final_err_deg": float(errs[-1]), "settle_s": float(settle), "energy": energy,
         "hmax": hmax, "fallbacks": int(ctl.fallbacks),
+        "solver_calls": getattr(ctl, "solver_calls", None),
     }
 
 
@@ -239,6 +246,11 @@ def main(argv=None):
               f"{r['prep_median_us']:8.0f} {r['iters_mean']:7.2f} {r['final_err_deg']:9.2e} "
               f"{r['settle_s']:8.2f} {r['energy']:10.6f} {r['hmax']:8.4f} {r['fallbacks']:3d} "
               f"{sp:8.1f}")
+    for r in rows:
+        if r.get("solver_calls"):
+            n, k = r["solver_calls"]
+            print(f"{r['name']}: {n - k} of {n} QPs of the last loop settled by the working-set "
+                  f"guess, {k} solved by the QP solver")
     conv = next(r for r in rows if r["name"].startswith("SQP Gauss-Newton / default"))
     rti = rows[0]
     print(f"\nRTI vs converged: settle {rti['settle_s']:.2f} s vs {conv['settle_s']:.2f} s "

@@ -13,15 +13,19 @@ shorten). Truth: RK4 at 0.02 s on both sides.
 * the same with the fast path off (every period through the Python loop; one repeat: slow);
 * attopt PD, compiled: the same loop as one CasADi function per period folded with mapaccum
   (attopt.simulation.compiled.CompiledPDLoop; equal to the Python loop to 1e-11);
-* attopt NMPC-RTI at 2 Hz (N = 20, dt = 0.5 s, DAQP), loop at 2 Hz with 25 RK4 sub-steps;
+* attopt NMPC-RTI at 2 Hz (N = 20, dt = 0.5 s, the default QP backend -- ``auto``: the generated
+  C engine where a compiler is found, else DAQP; the engine used is printed), loop at 2 Hz with
+  25 RK4 sub-steps;
 * Basilisk: spacecraft + reactionWheelStateEffector (RK4 0.02 s) + simpleNav + inertial3D +
   attTrackingError + mrpFeedback + rwMotorTorque at 10 Hz (the cross-checked configuration of
   tests/test_crosscheck_basilisk_loop.py), skipped if Basilisk is not installed.
 
 Targets: PD at least 2x Basilisk's speed; NMPC-RTI at least 100x faster than real time.
 Run:  python benchmarks/bench_simulate.py [--duration 5700] [--repeat 3]
-Timing: time.perf_counter around each whole run (set-up excluded); median and best of the
-repeats. The machine may be shared: figures are then pessimistic.
+Timing: time.perf_counter around each run -- for the ``attopt simulate`` rows the loading, loop
+construction and fast-path compilation are included (above); the NMPC controller is built before
+its clock starts; Basilisk's own wall time excludes its InitializeSimulation. Median and best of
+the repeats. The machine may be shared: figures are then pessimistic.
 """
 from __future__ import annotations
 
@@ -35,20 +39,19 @@ import numpy as np
 
 from attopt.actuators.wheels import WheelArraySpec, wheel_part
 from attopt.dynamics.plant import assemble_plant
-from attopt.dynamics.quaternion import quat_from_axis_angle
+from attopt.dynamics.quaternion import quat_angle, quat_error
 from attopt.dynamics.rigid_body import RigidBodySpec
+from attopt.mpc.nmpc.b2 import B2_AXES, B2_INERTIA, b2_target
 from attopt.simulation.compiled import CompiledPDLoop
 from attopt.simulation.controllers import HoldGuidance, MRPFeedback
 from attopt.simulation.hardware import ActuatorHardware
 from attopt.simulation.loop import ClosedLoop, TorqueAllocation
 from attopt.simulation.navigation import TruthNavigation
 
-J = np.array([[10.0, 0.2, -0.1], [0.2, 12.0, 0.15], [-0.1, 0.15, 8.0]])
-_a = 1 / np.sqrt(3)
-A = np.array([[-_a, _a, _a, -_a], [-_a, -_a, _a, _a], [_a, _a, _a, _a]])
+J, A = B2_INERTIA, B2_AXES            # the B2 spacecraft and wheel pyramid
 JS, TMAX, HMAX = 0.01, 0.1, 2.0
 K, P = 1.6, 6.0
-Q_T = quat_from_axis_angle(np.ones(3) / np.sqrt(3), np.deg2rad(60.0))
+Q_T = b2_target()                      # 60 deg about [1, 1, 1]/sqrt(3)
 
 
 def _plant():
@@ -117,8 +120,7 @@ def run_pd_compiled(duration, _cache={}):
     t0 = time.perf_counter()
     _, X, _, _ = f.run(x0, int(round(duration / 0.1)))
     el = time.perf_counter() - t0
-    from attopt.simulation.loop import _angle
-    return el, float(np.rad2deg(_angle(Q_T, X[-1, :4])))
+    return el, float(np.rad2deg(quat_angle(quat_error(Q_T, X[-1, :4]))))
 
 
 def run_nmpc(duration):
@@ -128,6 +130,7 @@ def run_nmpc(duration):
     spec, plant = _plant()
     x0 = np.r_[0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0.0]
     ctrl = NMPCController(NMPC(plant, b2_spec(), AttitudeReference(Q_T)))
+    run_nmpc.engine = getattr(ctrl.nmpc.qp_backend, "value", ctrl.nmpc.qp_backend)
     loop = ClosedLoop(plant, x0, 0.5, controllers=[ctrl], navigation=TruthNavigation(plant),
                       hardware=_hw(plant, spec), guidance=HoldGuidance(Q_T), substeps=25,
                       record_every=2)
@@ -139,11 +142,10 @@ def run_nmpc(duration):
 def run_basilisk(duration):
     from attopt.dynamics.quaternion import quat_from_mrp
     from attopt.simulation.basilisk import basilisk_wheel_pd
-    from attopt.simulation.loop import _angle
     _, sig, _, _, wall = basilisk_wheel_pd(J, A, JS, K, P, Q_T, u_max=TMAX, h_max=HMAX,
                                            dt_dyn=0.02, dt_fsw=0.1, t_end=duration,
                                            record_dt=1.0)
-    return wall, float(np.rad2deg(_angle(Q_T, quat_from_mrp(sig[-1]))))
+    return wall, float(np.rad2deg(quat_angle(quat_error(Q_T, quat_from_mrp(sig[-1])))))
 
 
 def main():
@@ -185,7 +187,8 @@ def main():
                      "attopt PD (10 Hz), compiled fold"):
             print(f"  {name}: {b / rows[name]:.2f} x Basilisk's speed (target >= 2)")
     n = rows["attopt NMPC-RTI (2 Hz)"]
-    print(f"  NMPC-RTI: {args.duration / n:.1f} x real time (target >= 100)")
+    print(f"  NMPC-RTI: {args.duration / n:.1f} x real time (target >= 100); QP engine "
+          f"{getattr(run_nmpc, 'engine', '?')}")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Benchmark B1 (shared/BENCHMARKS.md) and every other shipped slew problem.
+"""Benchmark B1 (docs/benchmarks.md) and every other shipped slew problem.
 
 For each problem: ``attopt.mpc.slew.solve`` is run ``--repeat`` times from scratch (NLP build,
 multi-start, refinement and verification all included; nothing is cached between runs except

@@ -1,4 +1,4 @@
-"""B4 -- Wahba batch (shared/BENCHMARKS.md).
+"""B4 -- Wahba batch (docs/benchmarks.md).
 
 100,000 problems, each 2 to 10 unit-vector pairs, true attitudes uniformly random, noise 1e-3 rad,
 weights 1/sigma^2, fixed seed. Prints, per solver: total time (median over repeats) and

@@ -19,7 +19,7 @@ DT = 0.1
 
 
 def _b5(seconds, seed=5):
-    """The B5 stream (shared/BENCHMARKS.md), shortened to ``seconds``."""
+    """The B5 stream (docs/benchmarks.md), shortened to ``seconds``."""
     rng = np.random.default_rng(seed)
     run = constant_rate_run(seconds, DT, RATE, 1e-5, 1e-8, rng,
                             bias0_B=np.array([2e-5, -1e-5, 3e-5]))

@@ -1,4 +1,4 @@
-"""NMPC on benchmark B2 (shared/BENCHMARKS.md): the converged controller against an independent
+"""NMPC on benchmark B2 (docs/benchmarks.md): the converged controller against an independent
 IPOPT solve of the same open-loop OCP written here by hand, RTI against converged, every QP
 backend against DAQP, bounds of the applied input."""
 import casadi as ca

@@ -51,3 +51,20 @@ def test_every_qp_step_is_the_solution_of_its_own_qp():
             u = ctl.step(k * dt, x).u
             x = np.asarray(sim(x, u, k * dt, dt)).ravel()
     assert len(checked) == 180
+
+
+def test_solver_call_counter_counts_the_qps_the_guess_did_not_settle():
+    plant = b2_plant()
+    ctl = NMPC(plant, b2_spec(qp_backend=QPBackend.DAQP), AttitudeReference(b2_target()))
+    sim = rk4_step_function(plant.ode, B2_PLANT_SUBSTEPS)
+    x = np.r_[0, 0, 0, 1.0, np.zeros(7)]
+    details = []
+    for k in range(30):
+        r = ctl.step(0.5 * k, x)
+        details.append(r.detail)
+        x = np.asarray(sim(x, r.u, 0.5 * k, 0.5)).ravel()
+    eng = ctl.backend
+    assert eng.n_qps == 30
+    assert eng.n_solver_calls == sum(d.startswith("daqp") for d in details) > 0
+    ctl.reset()
+    assert eng.n_qps == eng.n_solver_calls == 0

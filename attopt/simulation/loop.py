@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from attopt.dynamics.quaternion import quat_conj, quat_mul
+from attopt.dynamics.quaternion import quat_angle, quat_error
 from attopt.errors import NonFiniteError, SpecError
 from attopt.simulation.controllers import Command
 from attopt.simulation.hardware import HardwareChain
@@ -188,11 +188,6 @@ class _LazyEnvironment:
                 r_N, _ = self.env.orbit.state(self.t)
                 self._B = self.env.field.field_N(r_N, self.t)
         return self._B
-
-
-def _angle(q_a, q_b):
-    dq = quat_mul(quat_conj(q_a), q_b)
-    return 2 * np.arctan2(np.linalg.norm(dq[..., :3], axis=-1), np.abs(dq[..., 3]))
 
 
 class ClosedLoop:
@@ -398,10 +393,10 @@ class ClosedLoop:
         q_est = np.array(rec["q"])
         if self.guidance is not None:
             q_ref = np.array([self.guidance.at(ti)[0] for ti in tt])
-            ep = _angle(q_ref, q_true)
+            ep = quat_angle(quat_error(q_ref, q_true))
         else:
             ep = np.full(len(tt), np.nan)
-        ee = _angle(q_est, q_true)
+        ee = quat_angle(quat_error(q_est, q_true))
         return SimulationRun(pl, tt, X, q_est,
                              np.array(rec["w"]), np.array(rec["s"]), ep,
                              ee, np.array(rec["u"]), np.array(rec["T"]),

@@ -1,4 +1,4 @@
-"""Benchmark B2 (shared/BENCHMARKS.md, RW4-NMPC): its plant, controller spec and reference.
+"""Benchmark B2 (docs/benchmarks.md, RW4-NMPC): its plant, controller spec and reference.
 
 Plant: J = [[10, 0.2, -0.1], [0.2, 12, 0.15], [-0.1, 0.15, 8]] kg m^2, four wheels with spin axes
 the columns of A = a [[-1, 1, 1, -1], [-1, -1, 1, 1], [1, 1, 1, 1]], a = 1/sqrt(3), |u_i| <= 0.1 N m,

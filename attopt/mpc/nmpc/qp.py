@@ -16,8 +16,9 @@ An engine has ``prepare(Xbar, Ubar, P) -> data`` (no measured state needed) and
   set; its set-up -- Hessian factorisation -- is done in the RTI preparation when the previous
   guess failed, else on demand; two-sided rows far from both bounds are screened out of the
   set-up and checked after the solve, re-solving with them when violated, so the result is
-  the full QP's). On B2 the guess holds on ~87 % of the steps (all but the steps where an input
-  enters or leaves saturation).
+  the full QP's). On B2 the guess (with its working-set changes) settles 115 of the 120 QPs
+  of the closed loop (``benchmarks/bench_nmpc.py`` prints the count, ``n_solver_calls``):
+  all but steps where several inputs enter or leave saturation at once.
 * :class:`SparseEngine` -- the uncondensed multiple-shooting QP in HPIPM's OCP ordering
   (variables ``[dx_0, du_0, s_1, dx_1, du_1, s_2, ..., dx_N]``, constraints ``[gap_0,
   lincon_0, gap_1, ...]``, the soft rows of node k+1 written in stage k through the linearised
@@ -82,7 +83,10 @@ class QPStep:
 
 
 class DenseEngine:
-    """Condensed QP + dense active-set solver (``backend``: DAQP or QPSOLVERS)."""
+    """Condensed QP + dense active-set solver (``backend``: DAQP or QPSOLVERS).
+
+    ``n_qps`` / ``n_solver_calls``: QPs of the feedback since the last reset, and how many of
+    them the solver had to solve (the rest were settled by the working-set guess)."""
 
     def __init__(self, form, spec, backend: QPBackend = QPBackend.DAQP):
         self.form = form
@@ -105,6 +109,7 @@ class DenseEngine:
         self._model = None
         self._need_daqp = True  # the last QP was not solved by the working-set guess
         self._eager = spec.solver is NMPCSolver.RTI  # converged SQP: set DAQP up on a miss only
+        self.n_qps = self.n_solver_calls = 0  # QPs fed back, and how many reached the solver
         global _dposv
         if _dposv is None:
             from scipy.linalg.lapack import dposv as _dposv
@@ -137,8 +142,9 @@ class DenseEngine:
         self._sense = s
 
     def reset_warm_start(self) -> None:
-        """Forget the working set (cold start next)."""
+        """Forget the working set (cold start next) and zero the counters."""
         self._sense = None
+        self.n_qps = self.n_solver_calls = 0
 
     def _guess_unconstrained(self, data, s):
         """:meth:`_guess` for an empty working set: ``v = -H^-1 (g0 + Gx dx0)``."""
@@ -350,6 +356,7 @@ class DenseEngine:
         N, nu, ns = f.N, f.n_u, f.n_s
         fast = getattr(data, "fast", None) if self.backend is QPBackend.DAQP else None
         v = None
+        self.n_qps += 1
         if fast is not None:  # the working-set guess, accepted when it meets the KKT conditions
             T, lo, up, sense, iA, iW = fast
             z = self._z
@@ -376,6 +383,7 @@ class DenseEngine:
                 T, lo, up, sense, iA, iW = fast
         if v is None:
             self._need_daqp = True
+            self.n_solver_calls += 1
             g = data.g0 + data.Gx @ dx0
             Edx = data.E @ dx0
             v, ok, detail, it = self._solve(data, g, data.lb0 - Edx, data.ub0 - Edx)
