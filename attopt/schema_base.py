@@ -116,6 +116,28 @@ def _leaf_types(tp) -> set:
 _RULES: dict = {}
 
 
+def _nested_magnitude(tp):
+    """The magnitude range written inside an annotation (``Optional[Annotated[X,
+    Magnitude(..)]]``, or a ``Field(json_schema_extra={"magnitude": ..})`` there), or None."""
+    origin = typing.get_origin(tp)
+    if origin is None:
+        return None
+    args = typing.get_args(tp)
+    if origin is typing.Annotated:
+        for m in args[1:]:
+            if isinstance(m, Magnitude):
+                return m.lo, m.hi
+            extra = getattr(m, "json_schema_extra", None)
+            if isinstance(extra, dict) and "magnitude" in extra:
+                return tuple(extra["magnitude"])
+        return _nested_magnitude(args[0])
+    for a in args:
+        found = _nested_magnitude(a)
+        if found is not None:
+            return found
+    return None
+
+
 def _field_rule(cls, name: str):
     """(lo, hi, walk_dicts) for field ``name`` of model ``cls`` (cached on the class)."""
     rule = _RULES.get((cls, name))
@@ -127,6 +149,9 @@ def _field_rule(cls, name: str):
     number_leaves = {t for t in leaves if t in (int, float)}
     if number_leaves == {int}:
         lo, hi = DEFAULT_INT_MAGNITUDE
+    nested = _nested_magnitude(f.annotation)   # e.g. inside Optional[...]
+    if nested is not None:
+        lo, hi = nested
     for m in f.metadata:
         if isinstance(m, Magnitude):
             lo, hi = m.lo, m.hi

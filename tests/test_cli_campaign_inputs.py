@@ -74,3 +74,14 @@ def test_extra_sensor_errors_name_the_field(extra, field, text):
         any_scenario_from_dict(d, "x.yaml")
     assert e.value.field == field and text in str(e.value), str(e.value)
     assert "actuator" not in str(e.value)
+
+
+def test_magnitude_rules_written_inside_optional_fields_apply(tmp_path):
+    """A campaign's own magnitude range (|x| <= 1e300, no lower limit) holds for its optional
+    numbers too: a requirement bound of 1e-13 (e.g. a tiny error in rad) is accepted."""
+    data = {"name": "sa", "nominal": str(PROBLEMS / "campaign_single_axis_nominal.yaml"),
+            "kind": "slew", "seed": 3,
+            "requirements": [{"figure": "final_time_s", "max": 1e-13}]}
+    p = tmp_path / "tiny.yaml"
+    p.write_text(yaml.safe_dump(data))
+    assert load_campaign(p).requirements[0].max == 1e-13
