@@ -33,6 +33,7 @@ import threading
 
 import numpy as np
 
+from attopt.schema_base import excerpt
 from attopt.errors import AttoptError, DimensionError, NonFiniteError, SpecError
 
 __all__ = ["checked", "finite_result", "NonFiniteArgument"]
@@ -180,6 +181,9 @@ def checked(fn=None, *, positive=(), nonneg=(), nonzero=(), within=None, allow_i
                 continue
             a = _numeric(v)
             if a is None:
+                if name in domain and v is not None:   # text or an object for a number
+                    raise SpecError(f"{qual}: expected a number, got {excerpt(v, 40)}",
+                                    field=name)
                 continue
             arrays[name] = a
             if name in allow_inf:

@@ -18,6 +18,7 @@ from attopt.dynamics.rigid_body import RigidBodySpec
 from attopt.dynamics.torques import (gravity_gradient, gravity_gradient_numeric,
                                      rotor_spin_inertia_B)
 from attopt.environment.orbit import KeplerOrbit
+from attopt.dynamics.torques import aerodynamic_drag, solar_pressure
 from attopt.errors import SpecError
 from attopt.simulation.controllers import Estimate, HoldGuidance, MRPFeedback, NadirGuidance
 from attopt.simulation.hardware import ActuatorHardware
@@ -426,3 +427,21 @@ def test_environment_torques_closed_forms():
                                            v_B), rtol=1e-10)
     with pytest.raises(SpecError, match="reflectivity"):
         solar_pressure(s_N, 1.0, rcp, 1.5)
+
+
+@pytest.mark.parametrize("make, field", [
+    (lambda o: aerodynamic_drag(o, 1.0, [0, 0, 0.1], scale_height_m=0.0), "scale_height_m"),
+    (lambda o: aerodynamic_drag(o, 1.0, [0, 0, 0.1], rho0_kg_m3=np.nan), "rho0_kg_m3"),
+    (lambda o: aerodynamic_drag(o, "2", [0, 0, 0.1]), "area_m2"),
+    (lambda o: solar_pressure([1, 0, 0], 2.0, [0, 0, 0.1], pressure_N_m2=np.nan),
+     "pressure_N_m2"),
+    (lambda o: solar_pressure([1, 0, 0], None, [0, 0, 0.1]), "area_m2"),
+    (lambda o: solar_pressure([1, 0, 0], 2.0, [0, 0, 0.1], reflectivity=1.5), "reflectivity"),
+])
+def test_environment_torque_inputs_are_checked(make, field):
+    """Bad numbers give a SpecError naming the argument, never a NaN/Inf torque or a
+    TypeError (a zero scale height used to give an infinite drag torque)."""
+    orbit = KeplerOrbit.circular(500e3, np.deg2rad(97.4))
+    with pytest.raises(SpecError) as e:
+        make(orbit)
+    assert e.value.field == field

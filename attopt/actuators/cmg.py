@@ -330,7 +330,7 @@ def _singularity_expr(spec: CMGArraySpec, c, s):
     return ca.SX(0) if total is None else total
 
 
-@checked(positive=('min_singularity',), nonfinite_out=True)  # inf bounds = unbounded
+@checked(nonneg=('min_singularity',), nonfinite_out=True)  # inf bounds = unbounded
 def cmg_part(spec: CMGArraySpec, min_singularity: float | None = None, name: str = "cmg"
              ) -> ActuatorPart:
     """The :class:`ActuatorPart` of a CMG array.

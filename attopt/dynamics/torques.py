@@ -12,6 +12,7 @@ from attopt.dynamics.rigid_body import RigidBodySpec
 from attopt.dynamics.symbolic import quat_to_dcm_expr
 from attopt.environment.orbit import KeplerOrbit
 from attopt.errors import DimensionError, SpecError
+from attopt.validate import checked
 
 __all__ = ["gravity_gradient", "gravity_gradient_numeric", "constant_disturbance",
            "rotor_spin_inertia_B", "residual_dipole", "solar_pressure", "aerodynamic_drag",
@@ -113,6 +114,13 @@ def _vec3(v, field):
     return a
 
 
+def _required(**values):
+    """The numbers the ``checked`` decorator does not see when absent (None): refused."""
+    for name, v in values.items():
+        if v is None:
+            raise SpecError("a number is required, got None", field=name)
+
+
 def residual_dipole(dipole_B_Am2, orbit: KeplerOrbit, field=None) -> ExternalTorque:
     """Torque of a residual magnetic dipole ``m_res`` (A m^2, fixed in B) in the geomagnetic
     field: ``T = m_res x A_BN(q) B_N(r_N(t), t)`` (N m, B). ``field`` needs a symbolic
@@ -129,6 +137,8 @@ def residual_dipole(dipole_B_Am2, orbit: KeplerOrbit, field=None) -> ExternalTor
     return ExternalTorque("residual_dipole", fn)
 
 
+@checked(positive=("pressure_N_m2",), nonneg=("area_m2",), within={"reflectivity": (0.0, 1.0)},
+         skip=("sun_function",))
 def solar_pressure(sun_N, area_m2: float, cp_offset_B_m, reflectivity: float = 0.3,
                    pressure_N_m2: float = SOLAR_PRESSURE_N_M2, *,
                    sun_function: ca.Function | None = None) -> ExternalTorque:
@@ -144,10 +154,7 @@ def solar_pressure(sun_N, area_m2: float, cp_offset_B_m, reflectivity: float = 0
     if n == 0:
         raise SpecError("Sun direction must be non-zero", field="sun_N")
     r = _vec3(cp_offset_B_m, "cp_offset_B_m")
-    if not (np.isfinite(area_m2) and area_m2 >= 0):
-        raise SpecError(f"must be >= 0 (m^2), got {area_m2!r}", field="area_m2")
-    if not 0 <= reflectivity <= 1:
-        raise SpecError(f"must be in [0, 1], got {reflectivity!r}", field="reflectivity")
+    _required(area_m2=area_m2, reflectivity=reflectivity, pressure_N_m2=pressure_N_m2)
     q, w, t = _sym()
     s_t, nu = (ca.DM(s_N / n), 1.0) if sun_function is None else sun_function(t)
     s_B = quat_to_dcm_expr(q) @ s_t
@@ -157,6 +164,8 @@ def solar_pressure(sun_N, area_m2: float, cp_offset_B_m, reflectivity: float = 0
     return ExternalTorque("solar_pressure", fn)
 
 
+@checked(positive=("scale_height_m",), nonneg=("area_m2", "drag_coefficient", "density_kg_m3",
+                                              "rho0_kg_m3"), skip=("orbit",))
 def aerodynamic_drag(orbit: KeplerOrbit, area_m2: float, cp_offset_B_m, drag_coefficient: float
                      = 2.2, density_kg_m3: float | None = None, scale_height_m: float = 60e3,
                      rho0_kg_m3: float = 2.8e-12, h0_m: float = 500e3) -> ExternalTorque:
@@ -167,18 +176,14 @@ def aerodynamic_drag(orbit: KeplerOrbit, area_m2: float, cp_offset_B_m, drag_coe
     500 km)."""
     from attopt.environment.orbit import R_EARTH
     r = _vec3(cp_offset_B_m, "cp_offset_B_m")
-    for name, v in (("area_m2", area_m2), ("drag_coefficient", drag_coefficient)):
-        if not (np.isfinite(v) and v >= 0):
-            raise SpecError(f"must be >= 0, got {v!r}", field=name)
+    _required(area_m2=area_m2, drag_coefficient=drag_coefficient, scale_height_m=scale_height_m,
+              rho0_kg_m3=rho0_kg_m3, h0_m=h0_m)
     q, w, t = _sym()
     r_N, v_N = orbit.state_function()(t)
     if density_kg_m3 is None:
         rho = rho0_kg_m3 * ca.exp(-(ca.norm_2(r_N) - R_EARTH - h0_m) / scale_height_m)
     else:
-        if not (np.isfinite(density_kg_m3) and density_kg_m3 >= 0):
-            raise SpecError(f"must be >= 0 (kg/m^3), got {density_kg_m3!r}",
-                            field="density_kg_m3")
-        rho = density_kg_m3
+        rho = density_kg_m3           # finite and >= 0: checked by the decorator
     v_B = quat_to_dcm_expr(q) @ v_N
     F = -0.5 * rho * drag_coefficient * area_m2 * ca.norm_2(v_B) * v_B
     fn = ca.Function("aerodynamic_drag", [q, w, t], [ca.cross(ca.DM(r), F)],
