@@ -495,7 +495,8 @@ KEY_DOCS = {
                         "momentum_dumping": "magnetic momentum dumping beside the controller"},
     "PDModel": {"K_Nm": "attitude gain K (torque per MRP)", "P_Nms": "rate gain P",
                 "Ki_per_s": "integral gain Ki (0: off)", "integral_limit":
-                "per-component limit of the integrated K sigma dt", "control_law_type":
+                "per-component limit of the integrated K sigma dt (N m s, as Basilisk's "
+                "integralLimit; the key has no unit suffix for Basilisk's name)", "control_law_type":
                 "mrpFeedback's controlLawType (0: (omega_RN + Ki z) x H, 1: omega x H)"},
     "BDotModel": {"gain_Am2_s_T": "m = -k dB/dt gain", "bang_bang": "full dipole, sign law"},
     "DumpingModel": {"gain_per_s": "T_des = -k A (h_w - bias)", "rate_hz": "its rate"},

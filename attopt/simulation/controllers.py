@@ -221,8 +221,8 @@ class MRPFeedback(Controller):
     the wheels' momentum ``sum Js (g . omega + Omega) g`` (N m s) from telemetry, ``dt`` the
     time since the previous call (0 at the first call, and also at the second when the first
     was at t = 0, as in Basilisk). Gains: ``K`` (N m), ``P`` (N m s), ``Ki``
-    (1/s; 0 switches the integral off), ``integral_limit`` (N m... Basilisk's units, applied to
-    ``int_sigma``).
+    (1/s; 0 switches the integral off), ``integral_limit`` (N m s, per component of
+    ``int_sigma``; Basilisk's ``integralLimit``).
     """
 
     name = "mrp_feedback"
