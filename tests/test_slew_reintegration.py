@@ -109,3 +109,22 @@ def test_verification_tolerance_is_relative_to_each_limit():
         assert (v.max_relative_violation <= v.tolerance) is ok
         assert v.final_rate_error_relative == pytest.approx(1.0)  # ends spinning, wants rest
         assert not v.passed
+
+
+@pytest.mark.parametrize("t_nodes, U, kw, field", [
+    ([0.0, 2.0, 1.0], np.zeros((2, 1)), {}, "t_nodes"),
+    ([0.0, np.nan, 2.0], np.zeros((2, 1)), {}, "t_nodes"),
+    ([0.0, 1.0, 2.0], np.zeros(3), {}, "U"),
+    ([0.0, 1.0, 2.0], np.zeros((2, 1)), {"samples_per_interval": 0}, "samples_per_interval"),
+    ([0.0, 1.0, 2.0], np.zeros((2, 1)), {"rtol": -1.0}, "rtol"),
+])
+def test_simulate_zoh_bad_inputs_name_the_argument(t_nodes, U, kw, field):
+    import casadi as ca
+
+    from attopt.dynamics.integrators import simulate_zoh
+    from attopt.errors import SpecError
+    x, u, t = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("t")
+    ode = ca.Function("ode", [x, u, t], [ca.vertcat(x[1], u)])
+    with pytest.raises(SpecError) as e:
+        simulate_zoh(ode, [0.0, 0.0], t_nodes, U, **kw)
+    assert e.value.field == field

@@ -11,7 +11,8 @@ from collections import OrderedDict
 import casadi as ca
 import numpy as np
 
-from attopt.errors import NonFiniteError
+from attopt.errors import DimensionError, NonFiniteError, SpecError
+from attopt.validate import NonFiniteArgument
 
 __all__ = ["rk4_states", "rk4_step_function", "rk4_fold_function", "dopri5_step_function",
            "dopri5_advance_function",
@@ -209,13 +210,38 @@ def simulate_zoh(ode: ca.Function, x0, t_nodes, U, *, samples_per_interval: int 
 
     Raises
     ------
-    NonFiniteError : the state became non-finite or the step size underflowed
+    NonFiniteError : the state became non-finite or the step size underflowed; non-finite or
+        decreasing ``t_nodes`` and non-finite ``U`` are ``NonFiniteArgument`` (both a
+        NonFiniteError and a SpecError naming the argument)
+    SpecError, DimensionError : a malformed argument (named in ``field``)
     """
-    t_nodes = np.asarray(t_nodes, dtype=float)
+    try:
+        t_nodes = np.asarray(t_nodes, dtype=float)
+        U = np.asarray(U, dtype=float)
+    except (TypeError, ValueError):
+        raise SpecError("t_nodes and U must be numeric arrays", field="t_nodes") from None
+    if t_nodes.ndim != 1 or t_nodes.size < 1:
+        raise DimensionError(f"expected a 1-D array of times (s), got shape {t_nodes.shape}",
+                             field="t_nodes")
+    if not np.all(np.isfinite(t_nodes)):
+        raise NonFiniteArgument("must be finite (s)", field="t_nodes")
     N = len(t_nodes) - 1
-    U = np.asarray(U, dtype=float).reshape(N, ode.size1_in(1))
-    if N and np.any(np.diff(t_nodes) < 0):
-        raise NonFiniteError("t_nodes must be non-decreasing")
+    if N and np.any(np.diff(t_nodes) < 0):   # also a NonFiniteError: a solver's bad output
+        raise NonFiniteArgument("t_nodes must be non-decreasing (s)", field="t_nodes")
+    nu = ode.size1_in(1)
+    if U.size != N * nu:
+        raise DimensionError(f"expected ({N}, {nu}) inputs for {N} intervals, got shape "
+                             f"{U.shape}", field="U")
+    U = U.reshape(N, nu)
+    if not np.all(np.isfinite(U)):
+        raise NonFiniteArgument("inputs must be finite", field="U")
+    if isinstance(samples_per_interval, bool) or int(samples_per_interval) != \
+            samples_per_interval or samples_per_interval < 1:
+        raise SpecError(f"expected a whole number >= 1, got {samples_per_interval!r}",
+                        field="samples_per_interval")
+    for name, v in (("rtol", rtol), ("atol", atol)):
+        if not (np.isfinite(v) and v > 0):
+            raise SpecError(f"must be > 0, got {v!r}", field=name)
     x = np.asarray(x0, dtype=float).copy()
     if not np.all(np.isfinite(x)):
         raise NonFiniteError("re-integration produced non-finite states (the initial state)")
