@@ -224,10 +224,15 @@ def checked(fn=None, *, positive=(), nonneg=(), nonzero=(), within=None, allow_i
         except np.linalg.LinAlgError as exc:
             raise SpecError(f"{qual}: {exc} (a singular or degenerate argument)") from None
         except (ValueError, IndexError) as exc:
-            shapes = ", ".join(f"{k} {np.shape(v)}" for k, v in arrays.items() if np.ndim(v))
-            raise DimensionError(f"{qual}: arguments of incompatible shapes"
-                                 f"{' (' + shapes + ')' if shapes else ''}: {str(exc)[:120]}") \
-                from None
+            text = str(exc)
+            if isinstance(exc, IndexError) or any(w in text for w in ("shape", "broadcast",
+                                                                       "dimension", "size")):
+                shapes = ", ".join(f"{k} {np.shape(v)}" for k, v in arrays.items()
+                                   if np.ndim(v))
+                raise DimensionError(f"{qual}: arguments of incompatible shapes"
+                                     f"{' (' + shapes + ')' if shapes else ''}: "
+                                     f"{text[:120]}") from None
+            raise SpecError(f"{qual}: invalid arguments: {text[:160]}") from None
         except (OverflowError, ZeroDivisionError, FloatingPointError) as exc:
             raise NonFiniteError(f"{qual}: {exc}") from None
         finally:

@@ -55,13 +55,7 @@ def compiled(fn: ca.Function, flags=("-O2",)) -> ca.Function:
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         gen.add(fn)
-        src_path = Path(tmp) / f"{name}.c"
-        cwd = os.getcwd()
-        try:
-            os.chdir(tmp)
-            gen.generate()
-        finally:
-            os.chdir(cwd)
+        src_path = Path(gen.generate(tmp + os.sep))   # into tmp (no chdir: threads)
         src = src_path.read_bytes()
         key = hashlib.sha256(src + " ".join(flags).encode()).hexdigest()[:20]
         out = cache_dir() / f"{name}_{key}.so"
