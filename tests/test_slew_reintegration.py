@@ -128,3 +128,23 @@ def test_simulate_zoh_bad_inputs_name_the_argument(t_nodes, U, kw, field):
     with pytest.raises(SpecError) as e:
         simulate_zoh(ode, [0.0, 0.0], t_nodes, U, **kw)
     assert e.value.field == field
+
+
+def test_solution_constraint_margins_are_the_verifications_own_per_axis_figures():
+    """Solution.constraints() reports the verification's relative margin (smallest margin /
+    bound per axis), so a rate limit that is tight on a large-limit axis is not hidden by
+    dividing by the smallest axis limit; the shipped rate-limited slew."""
+    from attopt.mpc.slew.solution import BINDING_RELATIVE_MARGIN
+    from pathlib import Path
+
+    from attopt.mpc.slew import solve
+    from attopt.problem.loader import load_problem
+    root = Path(__file__).resolve().parents[1]
+    p = load_problem(root / "problems" / "rate_limited.yaml")
+    sol = solve(p)
+    c = sol.constraints()["rate_limit"]
+    v = sol.verification
+    assert c["relative_margin"] == v.relative_margins["rate_limit"]
+    assert c["margin"] == v.margins["rate_limit"] and c["limit"] == v.limits["rate_limit"]
+    assert ("rate_limit" in sol.binding_constraints()) == (
+        c["relative_margin"] < BINDING_RELATIVE_MARGIN)

@@ -110,41 +110,49 @@ class Solution:
 
         Name -> ``{"kind", "unit", "limit", "margin", "violation", "relative_margin"}``:
         ``margin`` is the smallest distance to the bound on the dense re-integrated trajectory
-        (negative = violated) in ``unit``; ``limit`` the bound's size in the same unit (cone
-        half-angle, rate limit, largest actuator bound); ``relative_margin`` = margin / limit.
+        (negative = violated) in ``unit``; ``limit`` the smallest bound size over the components
+        in the same unit (cone half-angle, rate limit, actuator bound); ``relative_margin`` the
+        smallest of margin / bound per component -- the verification's own figure
+        (:class:`~attopt.mpc.slew.verify.Verification`).
         Input and actuator-state bounds are reported per block (each in its own unit).
         """
+        from attopt.mpc.slew.verify import _bound_scale
         v = self.verification
         p = self.problem
         out = {}
 
-        def put(name, kind, unit, limit, margin):
+        def put(name, kind, unit, limit, margin, relative):
+            # limit, margin and relative margin as the verification computes them (per
+            # component: the relative margin is the smallest margin / bound over the axes)
             limit = float(limit) if limit is not None and np.isfinite(limit) and limit > 0 \
                 else None
             margin = float(margin)
             out[name] = {"kind": kind, "unit": unit, "limit": limit, "margin": margin,
-                         "violation": max(0.0, -margin),
-                         "relative_margin": margin / limit if limit else None}
+                         "violation": max(0.0, -margin), "relative_margin": float(relative)}
+
+        def put_verified(name, kind, unit):
+            put(name, kind, unit, v.limits.get(name), v.margins[name], v.relative_margins[name])
+
+        def put_block(name, kind, unit, values, lo, hi):
+            m = np.minimum(values - lo, hi - values)
+            put(name, kind, unit, float(np.min(_bound_scale(lo, hi))), float(np.min(m)),
+                float(np.min(m / _bound_scale(lo, hi))))
 
         for c in p.cones:
             key = f"{c.kind.value}:{c.name}"
             if key in v.margins:
-                put(key, f"{c.kind.value} cone", "rad", c.half_angle_rad, v.margins[key])
-        rl = p.rate_limit
+                put_verified(key, f"{c.kind.value} cone", "rad")
         if "rate_limit" in v.margins:
-            put("rate_limit", "body rate per axis", "rad/s", float(np.min(rl.max_rad_s)),
-                v.margins["rate_limit"])
+            put_verified("rate_limit", "body rate per axis", "rad/s")
         if "rate_norm_limit" in v.margins:
-            put("rate_norm_limit", "body rate norm", "rad/s", rl.max_norm_rad_s,
-                v.margins["rate_norm_limit"])
+            put_verified("rate_norm_limit", "body rate norm", "rad/s")
         plant = p.plant()
         for b in plant.u_layout.blocks:
             U = self.u.get(b.name)
             lo, hi = np.array(b.lower), np.array(b.upper)
             if U is None or U.size == 0 or not np.any(np.isfinite(lo) | np.isfinite(hi)):
                 continue
-            m = float(np.min(np.minimum(U - lo, hi - U)))
-            put(f"input:{b.name}", "input bound", b.unit, _bound_size(lo, hi), m)
+            put_block(f"input:{b.name}", "input bound", b.unit, U, lo, hi)
         xs = plant.x_layout.split(np.asarray(v.x_fine))
         for b in plant.x_layout.blocks:
             if b.name in ("q_BN", "omega_B"):
@@ -152,12 +160,10 @@ class Solution:
             lo, hi = np.array(b.lower), np.array(b.upper)
             if not np.any(np.isfinite(lo) | np.isfinite(hi)):
                 continue
-            m = float(np.min(np.minimum(xs[b.name] - lo, hi - xs[b.name])))
-            put(f"state:{b.name}", "actuator state bound", b.unit, _bound_size(lo, hi), m)
+            put_block(f"state:{b.name}", "actuator state bound", b.unit, xs[b.name], lo, hi)
         for c in plant.constraints:
             if c.name in v.margins:
-                put(c.name, "actuator path constraint", (c.unit or "").strip("()"),
-                    _bound_size(np.array(c.lower), np.array(c.upper)), v.margins[c.name])
+                put_verified(c.name, "actuator path constraint", (c.unit or "").strip("()"))
         return out
 
     def binding_constraints(self) -> list:
@@ -217,7 +223,7 @@ class Solution:
         for name, c in cons.items():
             key = f"{name}_{_suffix(c['unit'])}" if _suffix(c["unit"]) else name
             worst[key] = c["violation"]
-        rel = [c["violation"] / c["limit"] for c in cons.values() if c["limit"]]
+        rel = [max(0.0, -c["relative_margin"]) for c in cons.values()]
         s = {
             "problem": self.problem.name,
             "status": self.status,
@@ -305,12 +311,6 @@ class Solution:
             summary["plots"] = sorted(f.name for f in files if f is not None)
         write_json(folder / "summary.json", summary)
         return summary
-
-
-def _bound_size(lo, hi):
-    vals = np.abs(np.concatenate([np.ravel(lo), np.ravel(hi)]))
-    vals = vals[np.isfinite(vals) & (vals > 0)]
-    return float(np.max(vals)) if vals.size else None
 
 
 def _suffix(unit):
