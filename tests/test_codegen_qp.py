@@ -127,3 +127,17 @@ def test_float_build_close_to_double():
                                       ubA=ubA)
     assert d.ok and f.ok
     np.testing.assert_allclose(f.x, d.x, atol=2e-4)
+
+
+def test_c_qp_workspace_is_sized_by_the_c_macros_and_bad_shapes_are_named():
+    """The Python wrapper sizes the C workspace with aqp.h's own macros (exported as
+    functions), and a constraint matrix with the wrong number of columns is a named error."""
+    from attopt.codegen.qp import CQPSolver
+    from attopt.errors import DimensionError
+    s = CQPSolver()
+    for n, meq, m in ((1, 0, 0), (5, 2, 7), (40, 0, 30)):
+        assert s._lib.aqp_work_size(n, meq, m) == 3 * n * n + 10 * n + 2 * m + meq + 8
+        assert s._lib.aqp_iwork_size(n, meq, m) == 5 * n + 4 * m + meq + 8
+    with pytest.raises(DimensionError) as e:
+        s.solve(np.eye(2), [1.0, 1.0], Aeq=np.ones(3), beq=[1.0])
+    assert e.value.field == "Aeq"

@@ -87,6 +87,8 @@ class CQPSolver:
         self._lib.aqp_solve.restype = ctypes.c_int
         self._lib.aqp_default_settings.restype = self._Settings
         self._lib.aqp_default_settings.argtypes = [ctypes.c_int, ctypes.c_int]
+        for f in (self._lib.aqp_work_size, self._lib.aqp_iwork_size):   # aqp.h's macros
+            f.restype, f.argtypes = ctypes.c_int, [ctypes.c_int] * 3
         self.max_iter, self.feas_tol = max_iter, feas_tol
 
     def _arr(self, v, shape, name, fill=None):
@@ -101,6 +103,15 @@ class CQPSolver:
                                  field=name)
         return np.clip(a, -BIG, BIG) if name.startswith(("lb", "ub")) else a
 
+    @staticmethod
+    def _rows(M, n, name) -> int:
+        """Rows of a constraint matrix with ``n`` columns (a single row may be 1-D)."""
+        a = np.asarray(M, dtype=float)
+        if a.ndim > 2 or a.size % max(n, 1) or (a.ndim == 2 and a.shape[1] != n):
+            raise DimensionError(f"{name} must have {n} columns, got shape {a.shape}",
+                                 field=name)
+        return a.size // max(n, 1)
+
     def solve(self, H, g, *, Aeq=None, beq=None, lbx=None, ubx=None, A=None, lbA=None,
               ubA=None) -> CQPResult:
         """Solve the QP (shapes: H (n,n), g (n,), Aeq (meq,n), A (m,n), bounds matching)."""
@@ -108,8 +119,8 @@ class CQPSolver:
         if H.ndim != 2 or H.shape[0] != H.shape[1]:
             raise DimensionError(f"H must be square, got {H.shape}", field="H")
         n = H.shape[0]
-        meq = 0 if Aeq is None else np.asarray(Aeq).reshape(-1, n).shape[0]
-        m = 0 if A is None else np.asarray(A).reshape(-1, n).shape[0]
+        meq, m = (0 if M is None else self._rows(M, n, name)
+                  for M, name in ((Aeq, "Aeq"), (A, "A")))
         arrs = dict(H=self._arr(H, (n, n), "H"), g=self._arr(g, (n,), "g"),
                     Aeq=self._arr(Aeq, (meq, n), "Aeq") if meq else None,
                     beq=self._arr(beq, (meq,), "beq") if meq else None,
@@ -126,8 +137,8 @@ class CQPSolver:
             s.max_iter = int(self.max_iter)
         if self.feas_tol is not None:
             s.feas_tol = float(self.feas_tol)
-        work = np.zeros(3 * n * n + 10 * n + 2 * m + meq + 8, dtype=self._dtype)
-        iwork = np.zeros(5 * n + 4 * m + meq + 8, dtype=np.intc)
+        work = np.zeros(self._lib.aqp_work_size(n, meq, m), dtype=self._dtype)
+        iwork = np.zeros(self._lib.aqp_iwork_size(n, meq, m), dtype=np.intc)
         x = np.zeros(n, dtype=self._dtype)
         info = self._Info()
         self._lib.aqp_solve(ctypes.byref(P), ctypes.byref(s), x.ctypes.data_as(PT),

@@ -25,6 +25,9 @@ typedef struct {
     int *act, *excl, *isact;
 } aqp_ws;
 
+int aqp_work_size(int n, int meq, int m) { return AQP_WORK_SIZE(n, meq, m); }
+int aqp_iwork_size(int n, int meq, int m) { return AQP_IWORK_SIZE(n, meq, m); }
+
 aqp_settings aqp_default_settings(int n, int m)
 {
     aqp_settings s;

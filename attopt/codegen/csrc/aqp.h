@@ -65,6 +65,10 @@ typedef struct {
 /* default settings for a problem size */
 aqp_settings aqp_default_settings(int n, int m);
 
+/* AQP_WORK_SIZE / AQP_IWORK_SIZE as functions (for callers that size buffers at run time) */
+int aqp_work_size(int n, int meq, int m);
+int aqp_iwork_size(int n, int meq, int m);
+
 /* Factor H once (Cholesky, then J = L^-T) into work, for solves with settings.factored = 1
  * (e.g. in the preparation phase of an MPC step, before the state is known) */
 int aqp_factor(const at_real *H, int n, at_real *work);
