@@ -240,7 +240,7 @@ static void delete_constraint(aqp_ws *w, int *iq, int l)
 
 /* 1 if the len entries are finite: v - v is 0 for a finite v and NaN for inf or NaN, so the
  * sums are 0 exactly when every entry is finite (no branch per entry, four chains) */
-static int all_finite(const at_real *v, int len)
+int aqp_all_finite(const at_real *v, int len)
 {
     at_real z0 = AT_LIT(0.0), z1 = AT_LIT(0.0), z2 = AT_LIT(0.0), z3 = AT_LIT(0.0);
     int i;
@@ -356,7 +356,7 @@ int aqp_factor(const at_real *H, int n, at_real *work)
 {
     at_real *L = work + 2 * (size_t)n * (size_t)n;
     if (n < 1) return AQP_BAD_DIMENSION;
-    if (!all_finite(H, n * n)) return AQP_NONFINITE_INPUT;
+    if (!aqp_all_finite(H, n * n)) return AQP_NONFINITE_INPUT;
     return chol_L(H, n, L, work) ? AQP_OK : AQP_NOT_CONVEX;
 }
 
@@ -443,9 +443,10 @@ int aqp_solve(const aqp_problem *P, const aqp_settings *set, at_real *x, at_real
     w.isact = w.excl + w.nin;
     for (i = 0; i < n; ++i) x[i] = AT_LIT(0.0);
     /* inputs */
-    if (!all_finite(P->H, n * n) || !all_finite(P->g, n) || !all_finite(P->Aeq, P->meq * n) ||
-        !all_finite(P->beq, P->meq) || !all_finite(P->A, P->m * n) || !no_nan(P->lbx, n) ||
-        !no_nan(P->ubx, n) || !no_nan(P->lbA, P->m) || !no_nan(P->ubA, P->m)) {
+    if (!aqp_all_finite(P->H, n * n) || !aqp_all_finite(P->g, n) ||
+        !aqp_all_finite(P->Aeq, P->meq * n) || !aqp_all_finite(P->beq, P->meq) ||
+        !aqp_all_finite(P->A, P->m * n) || !no_nan(P->lbx, n) || !no_nan(P->ubx, n) ||
+        !no_nan(P->lbA, P->m) || !no_nan(P->ubA, P->m)) {
         info->status = AQP_NONFINITE_INPUT;
         return info->status;
     }
@@ -504,7 +505,7 @@ int aqp_solve(const aqp_problem *P, const aqp_settings *set, at_real *x, at_real
             if (has_bound(P->ubA, i) && P->ubA[i] - v < -set->feas_tol) viol = 1;
         }
         if (!viol) {
-            if (!all_finite(x, n)) {
+            if (!aqp_all_finite(x, n)) {
                 for (i = 0; i < n; ++i) x[i] = AT_LIT(0.0);
                 info->status = AQP_NONFINITE_OUTPUT;
                 return info->status;
@@ -649,7 +650,7 @@ int aqp_solve(const aqp_problem *P, const aqp_settings *set, at_real *x, at_real
             sp = ineq_slack(P, p, x);
             if (sp >= AT_LIT(0.0)) break;
         }
-        if (!all_finite(x, n)) {
+        if (!aqp_all_finite(x, n)) {
             for (i = 0; i < n; ++i) x[i] = AT_LIT(0.0);
             info->status = AQP_NONFINITE_OUTPUT;
             info->iterations = it;
@@ -658,7 +659,7 @@ int aqp_solve(const aqp_problem *P, const aqp_settings *set, at_real *x, at_real
     }
     info->iterations = it;
     info->n_active = iq;
-    if (!all_finite(x, n)) {
+    if (!aqp_all_finite(x, n)) {
         for (i = 0; i < n; ++i) x[i] = AT_LIT(0.0);
         info->status = AQP_NONFINITE_OUTPUT;
         return info->status;

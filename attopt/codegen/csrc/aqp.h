@@ -67,6 +67,8 @@ aqp_settings aqp_default_settings(int n, int m);
 
 /* AQP_WORK_SIZE / AQP_IWORK_SIZE as functions (for callers that size buffers at run time) */
 int aqp_work_size(int n, int meq, int m);
+/* 1 if the len entries of v are finite (v may be 0: then 1); branch-free, four chains */
+int aqp_all_finite(const at_real *v, int len);
 int aqp_iwork_size(int n, int meq, int m);
 
 /* Factor H once (Cholesky, then J = L^-T) into work, for solves with settings.factored = 1

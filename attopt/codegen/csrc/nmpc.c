@@ -81,22 +81,6 @@ static void ineq_qp(aqp_problem *P, int n, const at_real *H, const at_real *g,
     P->ubA = NMPC_NROW > 0 ? ubA : 0;
 }
 
-/* 1 if the n entries are finite: v - v is 0 for a finite v and NaN for inf or NaN, so the
- * sums below are 0 exactly when every entry is finite (no branch per entry, four chains) */
-static int finite_n(const at_real *v, int n)
-{
-    at_real z0 = AT_LIT(0.0), z1 = AT_LIT(0.0), z2 = AT_LIT(0.0), z3 = AT_LIT(0.0);
-    int i;
-    for (i = 0; i + 3 < n; i += 4) {
-        z0 += v[i] - v[i];
-        z1 += v[i + 1] - v[i + 1];
-        z2 += v[i + 2] - v[i + 2];
-        z3 += v[i + 3] - v[i + 3];
-    }
-    for (; i < n; ++i) z0 += v[i] - v[i];
-    return (z0 + z1) + (z2 + z3) == AT_LIT(0.0);
-}
-
 /* one general row: K = D G + extra (D col-major nd x NX, row i; G given by its rows
  * nmpc_gs_row, which hold every column D reads), written as the QP row of kept index ri:
  * L (dU part, first w - NX columns), E (dx0 part); returns the constant D c */
@@ -313,8 +297,8 @@ int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
         if (nmpc_eval_stage(xk, uk, P + k * NMPC_NP, Xbar + (k + 1) * NMPC_NX, s_A[k], s_B[k],
                             s_d[k], s_r[k], s_R[k], ru, Ru, h, Hx, Hu) != 0)
             ok = 0;
-        ok &= finite_n(s_A[k], NMPC_NX * NMPC_NX) & finite_n(s_B[k], NMPC_NX * NMPC_NU) &
-              finite_n(s_d[k], NMPC_NX);
+        ok &= aqp_all_finite(s_A[k], NMPC_NX * NMPC_NX) & aqp_all_finite(s_B[k], NMPC_NX * NMPC_NU) &
+              aqp_all_finite(s_d[k], NMPC_NX);
         for (i = 0; i < NMPC_NX; ++i) s_dmax = amax(s_dmax, AT_FABS(s_d[k][i]));
         for (i = 0; i < NMPC_NU; ++i) {
             const at_real lbu = nmpc_u_lo[i] - uk[i], ubu = nmpc_u_up[i] - uk[i];
@@ -396,10 +380,10 @@ int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
         if (k + 1 == NMPC_N) {
             memcpy(s_R[NMPC_N], Rex, sizeof s_R[NMPC_N]);
             memcpy(s_r[NMPC_N], re, sizeof s_r[NMPC_N]);
-            ok &= finite_n(Rex, NMPC_NR * NMPC_NX) & finite_n(re, NMPC_NR);
+            ok &= aqp_all_finite(Rex, NMPC_NR * NMPC_NX) & aqp_all_finite(re, NMPC_NR);
         }
     }
-    ok &= finite_n(s_c, (NMPC_N + 1) * NMPC_NX);   /* the recursion of finite A, d */
+    ok &= aqp_all_finite(s_c, (NMPC_N + 1) * NMPC_NX);   /* the recursion of finite A, d */
     /* H_U, g_U, G_U by the backward recursion (module comment) */
     if (ok) condense_cost();
     for (i = NU_T; i < NMPC_NV; ++i) {
@@ -408,8 +392,8 @@ int nmpc_prepare(const at_real *Xbar, const at_real *Ubar, const at_real *P)
         s_lbv[i] = AT_LIT(0.0);
         s_ubv[i] = BIG;
     }
-    ok &= finite_n(s_H, NMPC_NV * NMPC_NV) & finite_n(s_g0, NMPC_NV) &
-          finite_n(s_Gx, NU_T * NMPC_NX) & finite_n(s_L, NMPC_NROW * NMPC_NV);
+    ok &= aqp_all_finite(s_H, NMPC_NV * NMPC_NV) & aqp_all_finite(s_g0, NMPC_NV) &
+          aqp_all_finite(s_Gx, NU_T * NMPC_NX) & aqp_all_finite(s_L, NMPC_NROW * NMPC_NV);
     /* the QP's Hessian and the working-set guess are known now: factor in the preparation */
     s_nfree = 0;
     for (i = 0; i < NMPC_NV; ++i) {
@@ -616,7 +600,7 @@ int nmpc_feedback(const at_real dx0[NMPC_NX], at_real *dX, at_real *dU, at_real 
     for (i = 0; i < NMPC_NX; ++i) res = amax(res, AT_FABS(dx0[i]));
     res = amax(res, s_viol);
     if (kkt != 0) *kkt = res;
-    if (status == AQP_OK && !finite_n(s_v, NMPC_NV)) status = AQP_NONFINITE_OUTPUT;
+    if (status == AQP_OK && !aqp_all_finite(s_v, NMPC_NV)) status = AQP_NONFINITE_OUTPUT;
     return status;
 }
 
@@ -689,7 +673,7 @@ static void safe_law(const at_real *x, at_real t, at_real *u)
     at_real f0[3], Bw[3 * NMPC_NU], G[9], L[9], y[3], z[3], a = AT_LIT(1.0);
     int i, j, l, ok = 1;
     for (i = 0; i < NMPC_NU; ++i) u[i] = clip(AT_LIT(0.0), nmpc_u_lo[i], nmpc_u_up[i]);
-    if (nmpc_eval_safe(x, t, f0, Bw) != 0 || !finite_n(f0, 3) || !finite_n(Bw, 3 * NMPC_NU))
+    if (nmpc_eval_safe(x, t, f0, Bw) != 0 || !aqp_all_finite(f0, 3) || !aqp_all_finite(Bw, 3 * NMPC_NU))
         return;
     /* pinv(B) = B' (B B')^-1 for B of full row rank (B col-major 3 x NU) */
     for (i = 0; i < 3; ++i)
@@ -801,7 +785,7 @@ int nmpc_step(at_real t, const at_real x_in[NMPC_NX], at_real u[NMPC_NU], nmpc_o
     out->kkt = AT_INF;
     for (i = 0; i < NMPC_NU; ++i) u[i] = clip(AT_LIT(0.0), nmpc_u_lo[i], nmpc_u_up[i]);
     /* input validation (the Python NMPC raises; here: error status, zero command, state kept) */
-    if (!finite_n(x_in, NMPC_NX) || !AT_ISFINITE(t)) {
+    if (!aqp_all_finite(x_in, NMPC_NX) || !AT_ISFINITE(t)) {
         out->status = NMPC_BAD_STATE;
         counters(out);
         return out->status;
@@ -853,8 +837,8 @@ int nmpc_step(at_real t, const at_real x_in[NMPC_NX], at_real u[NMPC_NU], nmpc_o
         } else {
             for (i = 0; i < (NMPC_N + 1) * NMPC_NX; ++i) c_Xpred[i] = c_Xbar[i] + c_dX[i];
             for (i = 0; i < NMPC_N * NMPC_NU; ++i) c_Upred[i] = c_Ubar[i] + c_dU[i];
-            if (!finite_n(c_Xpred, (NMPC_N + 1) * NMPC_NX) ||
-                !finite_n(c_Upred, NMPC_N * NMPC_NU)) {
+            if (!aqp_all_finite(c_Xpred, (NMPC_N + 1) * NMPC_NX) ||
+                !aqp_all_finite(c_Upred, NMPC_N * NMPC_NU)) {
                 rc = fail(t, x, NMPC_NONFINITE, u, out);
             } else {    /* accept: apply clip(U_0), keep the plan, shift for the next step */
                 for (i = 0; i < NMPC_NU; ++i) u[i] = clip(c_Upred[i], nmpc_u_lo[i], nmpc_u_up[i]);
