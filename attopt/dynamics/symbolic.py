@@ -62,6 +62,14 @@ def mrp_from_quat_expr(q):
     return q[0:3] / (1 + q[3])
 
 
+def mrp_error_expr(q_ref, q):
+    """MRP ``sigma`` of ``q_ref^-1 (x) q`` the short way (the sign flip keeps ``|sigma| <= 1``):
+    the attitude error of B relative to the reference (dimensionless, in B)."""
+    qe = quat_error_expr(q_ref, q)
+    qe = ca.if_else(qe[3] < 0, -qe, qe)
+    return mrp_from_quat_expr(qe)
+
+
 def mrp_kinematics_expr(sigma, w_B):
     """``sigma_dot = 1/4 [(1 - s^2) I + 2 [s x] + 2 s s^T] w_B``."""
     s2 = ca.dot(sigma, sigma)

@@ -175,13 +175,10 @@ def _guidance_function():
     if _GUID_FN is None:
         import casadi as ca
 
-        from attopt.dynamics.symbolic import (quat_conj_expr, quat_mul_expr,
-                                              quat_rotate_to_body_expr)
+        from attopt.dynamics.symbolic import mrp_error_expr, quat_rotate_to_body_expr
         q, w, qr = ca.SX.sym("q_BN", 4), ca.SX.sym("omega_B", 3), ca.SX.sym("q_RN", 4)
         wr, dwr = ca.SX.sym("omega_RN_N", 3), ca.SX.sym("domega_RN_N", 3)
-        qbr = quat_mul_expr(quat_conj_expr(qr), q)
-        qbr = ca.if_else(qbr[3] < 0, -qbr, qbr)          # short way: |sigma| <= 1
-        sigma = qbr[0:3] / (1 + qbr[3])
+        sigma = mrp_error_expr(qr, q)                     # short way: |sigma| <= 1
         w_rn = quat_rotate_to_body_expr(q, wr)
         _GUID_FN = ca.Function("attitude_guidance", [q, w, qr, wr, dwr],
                                [sigma, w - w_rn, w_rn, quat_rotate_to_body_expr(q, dwr)],

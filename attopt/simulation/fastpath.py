@@ -45,7 +45,7 @@ import casadi as ca
 import numpy as np
 
 from attopt.dynamics.integrators import rk4_states
-from attopt.dynamics.symbolic import quat_conj_expr, quat_mul_expr
+from attopt.dynamics.symbolic import mrp_error_expr as _mrp_error_expr
 
 __all__ = ["FastPDPath", "fast_path_for", "mrp_error_expr", "wheel_torque_bounds_expr"]
 
@@ -54,11 +54,10 @@ CHUNK, PROBE = 256, 8
 
 
 def mrp_error_expr(q_ref_BN, q):
-    """Symbolic MRP ``sigma_BR`` of ``q_ref^-1 (x) q`` the short way (|sigma| <= 1)."""
+    """Symbolic MRP ``sigma_BR`` of ``q_ref^-1 (x) q`` the short way (|sigma| <= 1) for a
+    numeric reference (normalised here): :func:`attopt.dynamics.symbolic.mrp_error_expr`."""
     qr = np.asarray(q_ref_BN, dtype=float)
-    qe = quat_mul_expr(quat_conj_expr(ca.DM(qr / np.linalg.norm(qr))), q)
-    qe = ca.if_else(qe[3] < 0, -qe, qe)
-    return qe[0:3] / (1 + qe[3])
+    return _mrp_error_expr(ca.DM(qr / np.linalg.norm(qr)), q)
 
 
 def wheel_torque_bounds_expr(spec, h, w):
