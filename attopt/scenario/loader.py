@@ -140,11 +140,17 @@ def _unit(v, field):
     return v / n
 
 
-def _check_divides(rate, gyro_rate, field):
-    ratio = gyro_rate / rate
+def check_divides(rate, clock_hz, field, clock_name="the gyro rate",
+                  why="the clock that drives the filter"):
+    """A rate (Hz) that must be > 0 and divide ``clock_hz`` (Hz) exactly (to 1e-9): sensor,
+    record and controller rates against the gyro or loop clock; SpecError on ``field``."""
+    if isinstance(rate, bool) or not (isinstance(rate, (int, float)) and math.isfinite(rate)
+                                      and rate > 0):
+        raise SpecError(f"must be a rate > 0 (Hz), got {rate!r}", field=field)
+    ratio = clock_hz / rate
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-        raise SpecError(f"{rate:g} Hz must divide the gyro rate {gyro_rate:g} Hz (the gyro clock "
-                        "drives the filter)", field=field)
+        raise SpecError(f"{rate:g} Hz must divide {clock_name} {clock_hz:g} Hz"
+                        + (f" ({why})" if why else ""), field=field)
 
 
 def _one_line(err: SpecError, source: str) -> SpecError:
@@ -203,12 +209,7 @@ def build_sensors(sen: S.SensorsModel, clock_hz: float, clock_name: str = "the g
     divide ``clock_hz`` (the gyro rate of an estimation scenario, the loop rate of a closed
     loop)."""
     def _check(rate, field):
-        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
-            raise SpecError(f"must be a rate > 0 (Hz), got {rate!r}", field=field)
-        ratio = clock_hz / rate
-        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise SpecError(f"{rate:g} Hz must divide {clock_name} {clock_hz:g} Hz (the "
-                            "clock that drives the filter)", field=field)
+        check_divides(rate, clock_hz, field, clock_name)
 
     sensors = {}
     if sen.star_tracker is not None:
@@ -351,7 +352,7 @@ def _build(m: S.ScenarioFile, source: str) -> Scenario:
                             "(more than 90 deg): raise sensors.gyro.rate_hz",
                             field="attitude.rate_deg_s")
     with _At("output.record_rate_hz"):
-        _check_divides(m.output.record_rate_hz, g.rate_hz, None)
+        check_divides(m.output.record_rate_hz, g.rate_hz, None)
     if m.output.settle_s >= m.duration_s:
         raise SpecError("must be shorter than duration_s", field="output.settle_s")
     # the run lasts K gyro periods; every sensor and the record need samples in it

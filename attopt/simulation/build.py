@@ -20,11 +20,10 @@ import numpy as np
 
 from attopt.errors import SpecError
 from attopt.scenario import schema as S
-from attopt.scenario.loader import _At
+from attopt.scenario.loader import DEG_H, _At, check_divides
 
 __all__ = ["SimulationScenario", "build_simulation", "make_loop"]
 
-DEG_H = np.pi / (180 * 3600)
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,10 +198,7 @@ def sun_function(env, duration_s: float):
 
 
 def _divides(rate, clock, field):
-    r = clock / rate
-    if abs(r - round(r)) > 1e-9 or round(r) < 1:
-        raise SpecError(f"{rate:g} Hz must divide the loop rate simulation.rate_hz = {clock:g} Hz",
-                        field=field)
+    check_divides(rate, clock, field, "the loop rate simulation.rate_hz =", why="")
 
 
 def _spec(problem, cls):

@@ -218,12 +218,11 @@ class ClosedLoop:
         self.dt_s = self.truth.dt_s
         self.controllers = list(controllers)
         self.every = []
+        from attopt.scenario.loader import check_divides
         for c in self.controllers:
-            r = (1.0 / self.dt_s) / c.rate_hz
-            if abs(r - round(r)) > 1e-9 or round(r) < 1:
-                raise SpecError(f"controller rate {c.rate_hz:g} Hz must divide the loop rate "
-                                f"{1 / self.dt_s:g} Hz", field="controller.rate_hz")
-            self.every.append(int(round(r)))
+            check_divides(c.rate_hz, 1.0 / self.dt_s, "controller.rate_hz", "the loop rate",
+                          why="")
+            self.every.append(int(round((1.0 / self.dt_s) / c.rate_hz)))
         self.navigation = navigation
         self.allocation = allocation
         hw = dict(hardware or {})
