@@ -13,15 +13,9 @@ import numpy as np
 
 
 from attopt.campaign.engine import RunStatus
+from attopt.plots._common import pyplot as _plt
 
 __all__ = ["plot_campaign", "envelope"]
-
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
 
 
 def envelope(histories: list, name: str, points: int = 300, percentiles=(50, 90, 99, 100)):

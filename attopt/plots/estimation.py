@@ -17,18 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
+from attopt.plots._common import pyplot as _plt
+from attopt.plots._common import save as _save
+
 __all__ = ["plot_estimation"]
 
 AXES = ("x", "y", "z")
 RAD2ARCSEC = 180 * 3600 / math.pi
 RAD_S2DEG_H = 180 / math.pi * 3600
-
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
 
 
 def plot_estimation(run, out_dir) -> list:
@@ -117,9 +113,3 @@ def plot_estimation(run, out_dir) -> list:
     return files
 
 
-def _save(fig, path):
-    import matplotlib.pyplot as plt
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path

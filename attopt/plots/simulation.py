@@ -14,23 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
+from attopt.plots._common import pyplot as _plt
+from attopt.plots._common import save as _save
+
 __all__ = ["plot_run", "animate_run"]
 
 RAD2DEG = 180 / np.pi
-
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
-def _save(plt, fig, path):
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def _keep_out(sc) -> list:
@@ -61,7 +50,7 @@ def plot_run(run, out_dir) -> list:
     ax.set_ylabel("angle B to R (deg)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
-    files.append(_save(plt, fig, out / "pointing.png"))
+    files.append(_save(fig, out / "pointing.png"))
 
     fig, ax = plt.subplots(figsize=(8, 4))
     w = run.block("omega_B") * RAD2DEG
@@ -71,7 +60,7 @@ def plot_run(run, out_dir) -> list:
     ax.set_ylabel("body rate (deg/s)")
     ax.grid(True, alpha=0.3)
     ax.legend()
-    files.append(_save(plt, fig, out / "rates.png"))
+    files.append(_save(fig, out / "rates.png"))
 
     pl = run.plant
     blocks = list(pl.u_layout.blocks) + [b for b in pl.x_layout.blocks[2:]]
@@ -92,7 +81,7 @@ def plot_run(run, out_dir) -> list:
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7, ncol=4)
         axs[-1, 0].set_xlabel("t (s)")
-        files.append(_save(plt, fig, out / "actuators.png"))
+        files.append(_save(fig, out / "actuators.png"))
 
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.semilogy(t, np.maximum(run.err_est_rad * RAD2DEG, 1e-12), label="estimation error")
@@ -103,7 +92,7 @@ def plot_run(run, out_dir) -> list:
     ax.set_ylabel("deg")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
-    files.append(_save(plt, fig, out / "estimation.png"))
+    files.append(_save(fig, out / "estimation.png"))
 
     fig, ax = plt.subplots(figsize=(8, 4))
     for name, v in run.controller_time_s.items():
@@ -114,7 +103,7 @@ def plot_run(run, out_dir) -> list:
     ax.set_xlabel("controller step wall time (ms)")
     ax.set_ylabel("calls")
     ax.legend(fontsize=8)
-    files.append(_save(plt, fig, out / "timing.png"))
+    files.append(_save(fig, out / "timing.png"))
 
     from attopt.dynamics.quaternion import quat_rotate_to_inertial
     from attopt.plots.sky import BODY_AXES, draw_cone, draw_path, sky_axes
@@ -131,7 +120,7 @@ def plot_run(run, out_dir) -> list:
             np.asarray(c["boresight_B"], float) / np.linalg.norm(c["boresight_B"]),
             (len(q), 3))), color="C3", label=f"boresight {c['boresight_B']}", markers=True)
     ax.legend(fontsize=8, loc="lower right")
-    files.append(_save(plt, fig, out / "sky.png"))
+    files.append(_save(fig, out / "sky.png"))
     return files
 
 

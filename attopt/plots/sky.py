@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from attopt.dynamics.quaternion import quat_rotate_to_inertial
+from attopt.plots._common import pyplot as _plt
 
 __all__ = ["lon_lat", "cone_boundary", "sky_axes", "draw_path", "draw_cone",
            "animation_writer", "animate_attitude", "BODY_AXES"]
@@ -30,13 +31,6 @@ BODY_AXES = {"+x_B": (1.0, 0.0, 0.0), "+y_B": (0.0, 1.0, 0.0), "+z_B": (0.0, 0.0
 
 PATH_COLORS = ("C0", "C1", "C4", "C6", "C9", "C8", "C5", "C7")
 """Colours of the boresight paths (red and green are the keep-out and keep-in cones)."""
-
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
 
 
 def lon_lat(v):

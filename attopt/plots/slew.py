@@ -28,15 +28,10 @@ import numpy as np
 from attopt.dynamics.quaternion import quat_angle, quat_error, quat_rotate_to_inertial
 from attopt.plots import sky
 from attopt.problem.spec import ConeKind
+from attopt.plots._common import pyplot as _plt
+from attopt.plots._common import save as _save
 
 __all__ = ["plot_solution", "animate_solution", "cone_angles"]
-
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
 
 
 def _unit_q(q):
@@ -249,10 +244,3 @@ def animate_solution(sol, out_dir, *, frames: int = 80, fps: int = 15):
                                 frames=frames, fps=fps)
 
 
-def _save(fig, path, tight=True):
-    import matplotlib.pyplot as plt
-    if tight:
-        fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
