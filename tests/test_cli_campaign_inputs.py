@@ -85,3 +85,21 @@ def test_magnitude_rules_written_inside_optional_fields_apply(tmp_path):
     p = tmp_path / "tiny.yaml"
     p.write_text(yaml.safe_dump(data))
     assert load_campaign(p).requirements[0].max == 1e-13
+
+
+@pytest.mark.parametrize("dispersion, field", [
+    ({"type": "failure", "probability": 1.0, "set_to": "abc"}, "dispersions.intervals.set_to"),
+    ({"type": "uniform_integer", "low": -5, "high": 3}, "dispersions.intervals.low"),
+])
+def test_values_a_dispersion_will_write_are_validated_at_load(tmp_path, dispersion, field):
+    """A failure's set_to and the ends of a uniform_integer are checked through the nominal's
+    loader when the campaign is loaded, not discovered run after run."""
+    nominal = yaml.safe_load((PROBLEMS / "campaign_single_axis_nominal.yaml").read_text())
+    assert "intervals" in nominal.get("solver", {}), "the nominal sets solver.intervals"
+    data = {"name": "sa", "nominal": str(PROBLEMS / "campaign_single_axis_nominal.yaml"),
+            "kind": "slew", "seed": 3, "dispersions": {"solver.intervals": dispersion}}
+    p = tmp_path / "d.yaml"
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(SpecError) as e:
+        load_campaign(p)
+    assert e.value.field == field.replace("intervals", "solver.intervals")

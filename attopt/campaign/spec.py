@@ -264,20 +264,30 @@ def campaign_from_dict(data, source: str = "<dict>", *, base_dir=None,
 
 
 def _check_every_failure_loads(kind, doc, d: Dispersion, nominal_source, source):
-    """A failure dispersion that appends mappings (``append``) writes keys the nominal's own
-    loader has not seen: draw it with every candidate failed and validate that document, so a
-    campaign that passes ``check`` cannot fail on the first run that draws a failure."""
-    if not (isinstance(d.model, S.FailureModel) and d.model.append is not None):
-        return
-    forced = Dispersion(d.path, d.model.model_copy(update={"probability": 1.0}))
-    trial = copy.deepcopy(doc)
-    forced.apply(trial, np.random.default_rng(0))
-    try:
-        validate_nominal(kind, trial, nominal_source)
-    except SpecError as err:
-        why = err.message if len(err.message) <= 140 else err.message[:137] + "..."
-        raise SpecError(f"a drawn failure makes the nominal file invalid: {why}",
-                        field=f"dispersions.{d.path}.append", source=source) from None
+    """Values a dispersion writes that the nominal's own loader has not seen -- a failure
+    (``append``, ``set_to`` or ``items``, drawn with every candidate failed) and the two ends
+    of a ``uniform_integer`` -- are validated now, so a campaign that passes ``check`` cannot
+    fail on the first run that draws them."""
+    m = d.model
+    trials = []
+    if isinstance(m, S.FailureModel):
+        forced = Dispersion(d.path, m.model_copy(update={"probability": 1.0}))
+        trial = copy.deepcopy(doc)
+        forced.apply(trial, np.random.default_rng(0))
+        key = "append" if m.append is not None else ("set_to" if m.set_to is not None
+                                                      else "items")
+        trials.append((trial, f"dispersions.{d.path}.{key}", "a drawn failure"))
+    elif isinstance(m, S.UniformIntegerModel):
+        for end in ("low", "high"):
+            trials.append((set_path(doc, d.parts, getattr(m, end)),
+                           f"dispersions.{d.path}.{end}", f"the drawn value {getattr(m, end)}"))
+    for trial, where, what in trials:
+        try:
+            validate_nominal(kind, trial, nominal_source)
+        except SpecError as err:
+            why = err.message if len(err.message) <= 140 else err.message[:137] + "..."
+            raise SpecError(f"{what} makes the nominal file invalid: {why}", field=where,
+                            source=source) from None
 
 
 def load_campaign(path) -> Campaign:
