@@ -11,8 +11,6 @@ shorten). Truth: RK4 at 0.02 s on both sides.
   compilation included in the time); the periods whose loop body is closed form run compiled
   in chunks (attopt.simulation.fastpath), the saturated ones through Python and the QP;
 * the same with the fast path off (every period through the Python loop; one repeat: slow);
-* attopt PD, compiled: the same loop as one CasADi function per period folded with mapaccum
-  (attopt.simulation.compiled.CompiledPDLoop; equal to the Python loop to 1e-11);
 * attopt NMPC-RTI at 2 Hz (N = 20, dt = 0.5 s, the default QP backend -- ``auto``: the generated
   C engine where a compiler is found, else DAQP; the engine used is printed), loop at 2 Hz with
   25 RK4 sub-steps;
@@ -42,7 +40,6 @@ from attopt.dynamics.plant import assemble_plant
 from attopt.dynamics.quaternion import quat_angle, quat_error
 from attopt.dynamics.rigid_body import RigidBodySpec
 from attopt.mpc.nmpc.b2 import B2_AXES, B2_INERTIA, b2_target
-from attopt.simulation.compiled import CompiledPDLoop
 from attopt.simulation.controllers import HoldGuidance, MRPFeedback
 from attopt.simulation.hardware import ActuatorHardware
 from attopt.simulation.loop import ClosedLoop, TorqueAllocation
@@ -111,18 +108,6 @@ def run_pd_pinv(duration):
     return time.perf_counter() - t0, float(np.rad2deg(r.err_point_rad[-1]))
 
 
-def run_pd_compiled(duration, _cache={}):
-    spec, plant = _plant()
-    if "f" not in _cache:
-        _cache["f"] = CompiledPDLoop(plant, spec, K, P, Q_T, 0.1, 5, chunk=1000)
-    f = _cache["f"]
-    x0 = np.r_[0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0.0]
-    t0 = time.perf_counter()
-    _, X, _, _ = f.run(x0, int(round(duration / 0.1)))
-    el = time.perf_counter() - t0
-    return el, float(np.rad2deg(quat_angle(quat_error(Q_T, X[-1, :4]))))
-
-
 def run_nmpc(duration):
     from attopt.mpc.nmpc import NMPC, AttitudeReference
     from attopt.mpc.nmpc.b2 import b2_spec
@@ -160,7 +145,6 @@ def main():
     cases = [("attopt simulate PD (10 Hz, QP alloc.)", run_pd_simulate),
              ("  same, fast path off (Python loop)", run_pd_python),
              ("attopt ClosedLoop PD (10 Hz, pinv alloc.)", run_pd_pinv),
-             ("attopt PD (10 Hz), compiled fold", run_pd_compiled),
              ("attopt NMPC-RTI (2 Hz)", run_nmpc)]
     try:
         import Basilisk  # noqa: F401
@@ -183,8 +167,7 @@ def main():
     b = rows.get("Basilisk mrpFeedback + rwMotorTorque (10 Hz)")
     if b:
         for name in ("attopt simulate PD (10 Hz, QP alloc.)", "  same, fast path off (Python loop)",
-                     "attopt ClosedLoop PD (10 Hz, pinv alloc.)",
-                     "attopt PD (10 Hz), compiled fold"):
+                     "attopt ClosedLoop PD (10 Hz, pinv alloc.)"):
             print(f"  {name}: {b / rows[name]:.2f} x Basilisk's speed (target >= 2)")
     n = rows["attopt NMPC-RTI (2 Hz)"]
     print(f"  NMPC-RTI: {args.duration / n:.1f} x real time (target >= 100); QP engine "

@@ -304,32 +304,6 @@ def test_controller_rate_must_divide_the_loop():
     assert isinstance(Estimate(0.0, x0[:4], x0[4:7]).actuator_states, dict)
 
 
-def test_compiled_pd_loop_equals_the_python_loop():
-    from attopt.simulation.compiled import CompiledPDLoop
-    from attopt.simulation.loop import ClosedLoop, TorqueAllocation
-    from attopt.simulation.navigation import TruthNavigation
-    J = np.array([[10.0, 0.2, -0.1], [0.2, 12.0, 0.15], [-0.1, 0.15, 8.0]])
-    spec = WheelArraySpec.pyramid4(spin_inertia_kg_m2=0.01, max_torque_Nm=0.1,
-                                   max_momentum_Nms=1.0, saturation_speed_rad_s=400.0)
-    plant = assemble_plant(RigidBodySpec(J), [wheel_part(spec)])
-    qt = quat_from_axis_angle([1.0, 1.0, 1.0], np.deg2rad(60))
-    x0 = np.r_[0, 0, 0, 1, 0, 0, 0, 0.2, -0.1, 0.0, 0.05]
-    g = HoldGuidance(qt)
-    c = MRPFeedback(1.6, 4.0, inertia_B=J, guidance=g, rate_hz=10, wheel_axes_B=spec.axes_B)
-    b = plant.u_layout.blocks[0]
-    hw = {"wheels": ActuatorHardware("wheels", "tau_w", spec, np.array(b.lower),
-                                     np.array(b.upper))}
-    run = ClosedLoop(plant, x0, 0.1, controllers=[c], navigation=TruthNavigation(plant),
-                     allocation=TorqueAllocation("pinv", spec), hardware=hw,
-                     substeps=5, fast_path=False).run(60.0)
-    assert run.counters["fast_path"]["periods"] == 0
-    fast = CompiledPDLoop(plant, spec, 1.6, 4.0, qt, 0.1, 5, chunk=128)
-    t, X, U, T = fast.run(x0, 600)
-    assert np.abs(U).max() == pytest.approx(0.1)          # saturated at the start: limits act
-    np.testing.assert_allclose(X, run.x, atol=1e-11)
-    np.testing.assert_allclose(U, run.u[:-1], atol=1e-12)
-
-
 def test_slew_solution_tracked_in_closed_loop():
     # a minimum-time slew solved by the slew solver, flown by feed-forward of its inputs plus
     # mrpFeedback about its reference trajectory

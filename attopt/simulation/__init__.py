@@ -15,7 +15,6 @@ nmpc         adapter of :class:`attopt.mpc.nmpc.NMPC` to the Controller interfac
 navigation   perfect knowledge, or gyro + sensors + MEKF
 loop         the loop itself and the run record (``SimulationRun.save(dir)``)
 fastpath     the periods with a closed-form loop body compiled in chunks (PD + wheels + QP)
-compiled     the whole perfect-knowledge PD + pinv loop as one mapaccum fold (benchmark)
 build        scenario file -> plant, controllers, navigation, hardware
 run          simulate(), summary and outputs
 """
