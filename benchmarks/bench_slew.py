@@ -25,7 +25,6 @@ import sys
 import time
 from pathlib import Path
 
-from attopt.errors import SpecError
 from attopt.mpc.slew import solve
 from attopt.problem.loader import load_problem
 
@@ -38,13 +37,11 @@ def shipped_slew_problems():
     """``(path, problem)`` of every shipped file that is a slew problem, B1a and B1b first."""
     paths = sorted((ROOT / "problems").glob("*.yaml"),
                    key=lambda f: (FIRST.index(f.stem) if f.stem in FIRST else len(FIRST), f.stem))
-    out = []
-    for f in paths:
-        try:
-            out.append((f, load_problem(f)))
-        except SpecError:  # a scenario file of another kind
-            continue
-    return out
+    from attopt.cli.check import detect_kind
+    from attopt.problem.yaml_io import read_yaml
+    # files of the slew-problem kind; one that no longer loads raises (never silently skipped)
+    return [(f, load_problem(f)) for f in paths if detect_kind(read_yaml(f), str(f)).name ==
+            "problem"]
 
 
 def main(argv=None):
