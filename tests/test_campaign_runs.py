@@ -303,14 +303,18 @@ def test_estimation_campaign_command_line(tmp_path):
                 "attitude.q0_BN": {"type": "random_rotation", "rms_deg": 5.0},
                 "sensors.star_tracker.boresight_B": {"type": "random_rotation",
                                                      "rms_deg": 0.5}},
-            "requirements": [{"figure": "att_err_rms_arcsec", "max": 1e6, "percentile": 50,
+            # the converged MEKF is within 1 deg after settle (it starts 0.5 deg off); and a
+            # bound no run can meet (1e-6 arcsec), which must be reported as failed
+            "requirements": [{"figure": "att_err_rms_arcsec", "max": 3600.0, "percentile": 50,
+                              "confidence": 0.8},
+                             {"figure": "att_err_rms_arcsec", "max": 1e-6, "percentile": 50,
                               "confidence": 0.8}]}
     assert "seed" in nominal
     p = tmp_path / "est.yaml"
     p.write_text(yaml.safe_dump(data))
     out = tmp_path / "out"
     code = main(["campaign", str(p), "--out", str(out), "--workers", "1", "--no-progress"])
-    assert code == 0
+    assert code == 1                 # the impossible requirement is not met: exit 1
     df = pd.read_parquet(out / "results.parquet")
     csv = pd.read_csv(out / "results.csv")
     num = [c for c in df.columns if c.startswith("draw.") or c in s_fig(out)]
@@ -320,7 +324,7 @@ def test_estimation_campaign_command_line(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert set(s["figures"]["att_err_rms_arcsec"]["percentiles"]) == {"50", "90", "99",
                                                                        "99.73"}
-    assert s["requirements"][0]["passed"] is True
+    assert s["requirements"][0]["passed"] is True and s["requirements"][1]["passed"] is False
     for f in ("envelopes.png", "figures.png", "sensitivity.png"):
         assert (out / "plots" / f).stat().st_size > 1000
     # --run re-creates run 1 with the same figures
