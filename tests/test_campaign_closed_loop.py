@@ -7,6 +7,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from attopt.problem.yaml_io import read_yaml
+
 from attopt.campaign import execute, load_campaign
 from attopt.cli import main
 
@@ -17,7 +19,7 @@ NOMINAL = ROOT / "problems" / "sim_rw_slew_pd.yaml"
 @pytest.fixture(scope="module")
 def campaign_file(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("cl")
-    data = yaml.safe_load((ROOT / "problems" / "campaign_rw_slew_pd.yaml").read_text())
+    data = read_yaml(ROOT / "problems" / "campaign_rw_slew_pd.yaml")
     data["nominal"] = str(NOMINAL)
     data["runs"] = 2
     data["overrides"].update({"duration_s": 60, "output.settle_s": 50})
@@ -93,7 +95,7 @@ def test_flight_software_knows_the_nominal_and_the_truth_is_dispersed(campaign_f
     from attopt.campaign import reproduce
     from attopt.scenario.loader import any_scenario_from_dict
     from attopt.simulation.build import make_loop
-    nominal = yaml.safe_load(NOMINAL.read_text())
+    nominal = read_yaml(NOMINAL)
     c = load_campaign(campaign_file)
     d = c.draw(1).document
     assert d["flight_software"] == {"spacecraft": nominal["spacecraft"],
@@ -108,14 +110,14 @@ def test_flight_software_knows_the_nominal_and_the_truth_is_dispersed(campaign_f
     hw = next(h for _, part, h in loop.hardware.items if part.name == "wheels")
     assert (hw.spec.max_torque_Nm != t_nom).any()             # the truth's drawn torque
     # perfect knowledge, on request
-    data = yaml.safe_load(campaign_file.read_text())
+    data = read_yaml(campaign_file)
     data["flight_software"] = "drawn"
     p = tmp_path / "drawn.yaml"
     p.write_text(yaml.safe_dump(data, sort_keys=False))
     assert "flight_software" not in load_campaign(p).draw(1).document
     # the drawn input file alone reproduces the run (its flight_software section included)
     rec = reproduce(c, 1, tmp_path / "r1")
-    alone = yaml.safe_load((tmp_path / "r1" / "input.yaml").read_text())
+    alone = read_yaml(tmp_path / "r1" / "input.yaml")
     assert alone["flight_software"] == d["flight_software"]
     from attopt.simulation.run import simulate, summarise
     s = summarise(simulate(any_scenario_from_dict(alone, "input.yaml")))

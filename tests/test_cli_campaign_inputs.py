@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from attopt.problem.yaml_io import read_yaml
+
 from attopt.campaign import execute, load_campaign
 from attopt.cli import main
 from attopt.errors import SpecError
@@ -18,7 +20,7 @@ PROBLEMS = ROOT / "problems"
 
 
 def test_simulate_json_with_a_missed_requirement_exits_1(tmp_path, capsys):
-    d = yaml.safe_load((PROBLEMS / "sim_rw_slew_pd.yaml").read_text())
+    d = read_yaml(PROBLEMS / "sim_rw_slew_pd.yaml")
     d.update(duration_s=20)
     d["output"].update(settle_s=10, pointing_requirement_deg=1e-9)
     p = tmp_path / "miss.yaml"
@@ -67,7 +69,7 @@ def test_malformed_override_path_names_the_campaign_file(tmp_path):
     ({"type": "foo"}, "sensors.extra[0]", "unknown sensor type 'foo'"),
 ])
 def test_extra_sensor_errors_name_the_field(extra, field, text):
-    d = yaml.safe_load((PROBLEMS / "estimation_leo_slew.yaml").read_text())
+    d = read_yaml(PROBLEMS / "estimation_leo_slew.yaml")
     d = copy.deepcopy(d)
     d["sensors"]["extra"] = [extra]
     with pytest.raises(SpecError) as e:
@@ -94,7 +96,7 @@ def test_magnitude_rules_written_inside_optional_fields_apply(tmp_path):
 def test_values_a_dispersion_will_write_are_validated_at_load(tmp_path, dispersion, field):
     """A failure's set_to and the ends of a uniform_integer are checked through the nominal's
     loader when the campaign is loaded, not discovered run after run."""
-    nominal = yaml.safe_load((PROBLEMS / "campaign_single_axis_nominal.yaml").read_text())
+    nominal = read_yaml(PROBLEMS / "campaign_single_axis_nominal.yaml")
     assert "intervals" in nominal.get("solver", {}), "the nominal sets solver.intervals"
     data = {"name": "sa", "nominal": str(PROBLEMS / "campaign_single_axis_nominal.yaml"),
             "kind": "slew", "seed": 3, "dispersions": {"solver.intervals": dispersion}}

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
+
+from attopt.problem.yaml_io import read_yaml
 
 from attopt.errors import SpecError
 from attopt.scenario.loader import any_scenario_from_dict
@@ -18,7 +19,7 @@ PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 
 
 def _doc(name="sim_rw_slew_pd.yaml", **changes):
-    d = yaml.safe_load((PROBLEMS / name).read_text())
+    d = read_yaml(PROBLEMS / name)
     return variant(d, duration_s=40, output__settle_s=20, **changes)
 
 
@@ -61,7 +62,7 @@ def test_controller_and_allocator_use_the_flight_models_the_truth_its_own():
 
 
 def test_nmpc_predicts_with_the_flight_plant():
-    d = yaml.safe_load((PROBLEMS / "sim_rw_slew_nmpc.yaml").read_text())
+    d = read_yaml(PROBLEMS / "sim_rw_slew_nmpc.yaml")
     fs_sc = copy.deepcopy(d["spacecraft"])
     J = np.asarray(fs_sc["inertia_kg_m2"], float)
     J_fsw = J.copy()
@@ -97,7 +98,7 @@ def test_bad_flight_inertia_names_the_flight_field():
 
 
 def test_estimation_scenario_refuses_flight_software():
-    d = yaml.safe_load((PROBLEMS / "estimation_leo_slew.yaml").read_text())
+    d = read_yaml(PROBLEMS / "estimation_leo_slew.yaml")
     d["flight_software"] = {}
     with pytest.raises(SpecError, match="flight_software"):
         any_scenario_from_dict(d, "e.yaml")

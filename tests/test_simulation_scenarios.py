@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 import yaml
 
+from attopt.problem.yaml_io import read_yaml
+
 from attopt.cli import main
 from yaml_variants import variant
 from attopt.dynamics.quaternion import quat_conj, quat_from_axis_angle, quat_mul
@@ -34,8 +36,7 @@ ARCSEC = np.pi / 180 / 3600
 
 
 def _load(name):
-    with open(PROBLEMS / name) as fh:
-        return yaml.safe_load(fh)
+    return read_yaml(PROBLEMS / name)     # the project's reader, as the loaders use it
 
 
 @pytest.fixture(scope="module")
@@ -635,7 +636,7 @@ def test_nmpc_wheel_failure_scenario_still_converges():
 
 def _thruster_pd(mib_Ns):
     """The PD slew flown by the 12 thrusters of problems/thruster_min_propellant.yaml, PWM."""
-    thr = yaml.safe_load((PROBLEMS / "thruster_min_propellant.yaml").read_text())["actuators"]
+    thr = read_yaml(PROBLEMS / "thruster_min_propellant.yaml")["actuators"]
     thr[0]["min_impulse_bit_Ns"] = mib_Ns
     d = variant(_load("sim_rw_slew_pd.yaml"), duration_s=2, output__settle_s=1,
                 actuators=thr, controller__allocator="qp")
