@@ -80,18 +80,12 @@ YAML_KEYS = _yaml_keys()
 DOCS = [(f, yaml.safe_load(f.read_text())) for f in FILES]
 KNOWN = [(f, d) for f, d in DOCS if _kind(d) in LOADERS]
 MINE = ("problem", "scenario", "nmpc", "campaign")   # every kind meets the contract
-_OTHERS = {}
 
 
 def _params():
-    """KNOWN as pytest params; campaign and NMPC files (other owners' loaders) are run too but
-    marked xfail(strict=False) while they do not yet meet the contract."""
-    out = []
-    for f, d in KNOWN:
-        marks = () if _kind(d) in MINE else (pytest.mark.xfail(
-            reason=_OTHERS.get(_kind(d), "another owner's loader"), strict=False),)
-        out.append(pytest.param(f, d, id=f.name, marks=marks))
-    return out
+    """KNOWN as pytest params (every kind is held to the contract: no xfail)."""
+    assert {_kind(d) for _, d in KNOWN} <= set(MINE), "a file kind outside the contract"
+    return [pytest.param(f, d, id=f.name) for f, d in KNOWN]
 
 
 def test_every_shipped_file_is_covered():
@@ -357,10 +351,7 @@ def test_issue_case_huge_direction_is_refused_and_tiny_one_normalised():
         assert abs(float(c.boresight_B @ c.boresight_B) - 1) < 1e-15
 
 
-@pytest.mark.parametrize("mutate,key", [
-    (lambda d: d["environment"]["orbit"].__setitem__("eccentricity", 0.2), None),
-])
-def test_orbit_errors_name_the_yaml_key(mutate, key):
+def test_orbit_errors_name_the_yaml_key():
     doc = yaml.safe_load((ROOT / "problems" / "magnetorquer_slow_slew.yaml").read_text())
     orbit = doc["environment"]["orbit"]
     orbit.pop("altitude_km", None)
