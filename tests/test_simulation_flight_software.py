@@ -7,9 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from attopt.problem.yaml_io import read_yaml
-
 from attopt.errors import SpecError
+from attopt.problem.yaml_io import read_yaml
 from attopt.scenario.loader import any_scenario_from_dict
 from attopt.simulation.build import make_loop
 from attopt.simulation.run import simulate
@@ -102,3 +101,20 @@ def test_estimation_scenario_refuses_flight_software():
     d["flight_software"] = {}
     with pytest.raises(SpecError, match="flight_software"):
         any_scenario_from_dict(d, "e.yaml")
+
+
+def test_sky_plot_draws_the_nmpc_keep_out_cones(tmp_path):
+    """The plots read the cones from the parsed NMPC spec (unit vectors, rad)."""
+    from attopt.plots.simulation import _keep_out
+    from attopt.simulation.run import save_run
+    d = read_yaml(PROBLEMS / "sim_rw_slew_nmpc.yaml")
+    d = variant(d, duration_s=4, output__settle_s=2)
+    d["controller"]["nmpc"]["constraints"] = {"keep_out": [
+        {"boresight_B": [0, 0, 2.0], "direction_N": [0, 1.0, 0], "half_angle_deg": 20,
+         "name": "sun"}]}
+    sc = any_scenario_from_dict(d, "ko.yaml")
+    (c,) = _keep_out(sc)
+    assert c.name == "sun" and c.half_angle_rad == pytest.approx(np.deg2rad(20))
+    np.testing.assert_allclose(c.boresight_B, [0, 0, 1])
+    save_run(simulate(sc), tmp_path / "o", plots=True)
+    assert (tmp_path / "o" / "sky.png").stat().st_size > 1000

@@ -23,11 +23,16 @@ RAD2DEG = 180 / np.pi
 
 
 def _keep_out(sc) -> list:
-    """Keep-out cones of the scenario's NMPC (``controller.nmpc.constraints.keep_out``)."""
+    """Keep-out cones (:class:`~attopt.mpc.nmpc.KeepOutCone`, unit vectors, rad) of the
+    scenario's NMPC, from its parsed controller spec (``controller.nmpc``)."""
     if sc is None or sc.model.controller is None or not sc.model.controller.nmpc:
         return []
-    cons = sc.model.controller.nmpc.get("constraints") or {}
-    return [c for c in cons.get("keep_out", []) if isinstance(c, dict)]
+    from attopt.mpc.nmpc import NMPCSpec
+    return list(NMPCSpec.from_dict(sc.model.controller.nmpc, sc.source).keep_out)
+
+
+def _label(b) -> str:
+    return "[" + ", ".join(f"{x:.3g}" for x in b) + "]"
 
 
 def plot_run(run, out_dir) -> list:
@@ -114,11 +119,9 @@ def plot_run(run, out_dir) -> list:
         draw_path(ax, quat_rotate_to_inertial(q, np.broadcast_to(axis, (len(q), 3))),
                   color=col, label=name)
     for i, c in enumerate(_keep_out(sc)):
-        draw_cone(ax, c["direction_N"], np.deg2rad(c["half_angle_deg"]),
-                  label=c.get("name") or f"keep-out {i + 1}")
-        draw_path(ax, quat_rotate_to_inertial(q, np.broadcast_to(
-            np.asarray(c["boresight_B"], float) / np.linalg.norm(c["boresight_B"]),
-            (len(q), 3))), color="C3", label=f"boresight {c['boresight_B']}", markers=True)
+        draw_cone(ax, c.direction_N, c.half_angle_rad, label=c.name or f"keep-out {i + 1}")
+        draw_path(ax, quat_rotate_to_inertial(q, np.broadcast_to(c.boresight_B, (len(q), 3))),
+                  color="C3", label=f"boresight {_label(c.boresight_B)}", markers=True)
     ax.legend(fontsize=8, loc="lower right")
     files.append(_save(fig, out / "sky.png"))
     return files
@@ -146,10 +149,9 @@ def animate_run(run, out_dir, *, frames: int = 80, fps: int = 15):
         panels.append((b.name, run.block(b.name), b.unit))
     cones, bores = [], dict(sky.BODY_AXES)
     for i, c in enumerate(_keep_out(sc)):
-        cones.append((np.asarray(c["direction_N"], float), np.deg2rad(c["half_angle_deg"]),
-                      True, c.get("name") or f"keep-out {i + 1}"))
-        b = np.asarray(c["boresight_B"], float)
-        bores.setdefault(f"boresight {c['boresight_B']}", b / np.linalg.norm(b))
+        cones.append((np.asarray(c.direction_N, float), c.half_angle_rad, True,
+                      c.name or f"keep-out {i + 1}"))
+        bores.setdefault(f"boresight {_label(c.boresight_B)}", np.asarray(c.boresight_B))
     q = run.block("q_BN")
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
     title = sc.name if sc is not None else "closed-loop run"

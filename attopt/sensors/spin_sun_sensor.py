@@ -70,7 +70,7 @@ def sun_elevation_from_delay(tau_s, theta_rad, omega_rad_s):
                      / np.tan(theta_rad))
 
 
-@checked(within={'d_theta_rad': (-0.8, 0.8), 'eps_rad': (-0.8, 0.8), 'delta_rad': (-3.15, 3.15)})
+@checked(within={'d_theta_rad': (-0.8, 0.8), 'eps_rad': (-0.8, 0.8), 'delta_rad': (-np.pi, np.pi)})
 def sun_elevation_from_delay_with_errors(tau_s, theta_rad, omega_rad_s, d_theta_rad=0.0,
                                          delta_rad=0.0, eps_rad=0.0):
     """Sun elevation (rad) from the notes' mounting-error model (sign of ``omega tau - delta``).
@@ -98,7 +98,7 @@ def _Rz(a):
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
-@checked(within={'d_theta_rad': (-0.8, 0.8), 'eps_rad': (-0.8, 0.8), 'delta_rad': (-3.15, 3.15)})
+@checked(within={'d_theta_rad': (-0.8, 0.8), 'eps_rad': (-0.8, 0.8), 'delta_rad': (-np.pi, np.pi)})
 def slit_normals_S(theta_rad, d_theta_rad=0.0, delta_rad=0.0, eps_rad=0.0):
     """Unit normals (2, 3) in ``S`` of the slit planes: slit 1 = ``Rz(delta) Rx(eps) y``,
     slit 2 = ``Rx(theta + d_theta + eps) y`` (both slits look along ``+x_S``)."""
